@@ -77,11 +77,19 @@ class GraphAttentionLayer(nn.Module):
     def forward(self, h: torch.Tensor, adjacency: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:param h: (B, M, E). :param adjacency: (B, M, M) bool, row i = who node i attends to.
         :return: (new h (B, M, E), attention (B, M, M))."""
-        q = self.att_q(self.query(h))  # (B, M, H)
-        k = self.att_k(self.key(h))
         if self.att_out is None:
+            # a^T [W_q h_i + b_q || W_k h_j] folded into two 1-row maps: the same function and the same
+            # gradients as applying the layers one after the other, without the (B, M, 32) intermediates.
+            w_q = self.att_q.weight @ self.query.weight  # (1, E)
+            b_q = self.att_q.weight @ self.query.bias + self.att_q.bias  # (1,)
+            w_k = self.att_k.weight @ self.key.weight
+            b_k = self.att_k.weight @ self.key.bias
+            q = F.linear(h, w_q, b_q)  # (B, M, 1)
+            k = F.linear(h, w_k, b_k)
             logits = F.leaky_relu(q + k.transpose(1, 2), 0.2)  # (B, M, 1) + (B, 1, M)
         else:
+            q = self.att_q(self.query(h))  # (B, M, H)
+            k = self.att_k(self.key(h))
             pair = F.relu(q[:, :, None, :] + k[:, None, :, :])  # (B, M, M, H)
             logits = F.leaky_relu(self.att_out(pair).squeeze(-1), 0.2)
         logits = logits.masked_fill(~adjacency, _NEG)

@@ -114,27 +114,44 @@ def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Che
     return Checkpoint(q_net, env_model, sim_cfg, model_cfg, meta)
 
 
+class _WorldFramePlan(torch.nn.Module):
+    """World-frame state (1, 9), (1, N, 5) -> chosen action index (1,): the goal-frame transform and the
+    whole planner as one module, so that one TorchScript trace of it runs a decision in a single call."""
+
+    def __init__(self, planner: RolloutPlanner) -> None:
+        super().__init__()
+        self.q_net, self.env_model = planner.q_net, planner.env_model  # registered: parameters, not constants
+        self.planner = planner
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
+        rg, hg = to_goal_frame(robot, humans)
+        return self.planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
+
+
 class _TracedPerCrowdSize:
-    """Inference through a TorchScript trace per number of humans: about half the per-operator overhead
-    of eager mode, which dominates a single-state decision. Falls back to eager for padded batches."""
+    """A TorchScript trace of a module per number of humans N. A decision on one state is a few hundred
+    small operators whose Python dispatch dominates; the trace runs them without it (d = 1: about 35 %
+    faster than tracing the two networks alone). Shape-dependent branches (k = min(width, 81), the
+    all-humans-visible adjacency) are fixed per N, which is why there is one trace per N."""
 
     def __init__(self, module: torch.nn.Module, max_traces: int = 64) -> None:
         self.module, self.max_traces = module, max_traces
         self._traces: dict[int, torch.jit.ScriptModule] = {}
 
-    def __call__(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    @torch.no_grad()
+    def __call__(self, robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
         n = humans.shape[1]
-        if n == 0 or torch.is_grad_enabled() or not bool(mask.all()):
-            return self.module(robot, humans, mask)
+        if n == 0:
+            return self.module(robot, humans)
         fn = self._traces.get(n)
         if fn is None:
             if len(self._traces) >= self.max_traces:
-                return self.module(robot, humans, mask)
+                return self.module(robot, humans)
             with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the tracer warns about the all-true-mask shortcut, by design
-                fn = torch.jit.trace(self.module, (robot, humans, mask), check_trace=False)
+                warnings.simplefilter("ignore")  # the tracer warns about the shape-fixed branches, by design
+                fn = torch.jit.trace(self.module, (robot, humans), check_trace=False)
             self._traces[n] = fn
-        return fn(robot, humans, mask)
+        return fn(robot, humans)
 
 
 class SGDQNPolicy:
@@ -149,10 +166,10 @@ class SGDQNPolicy:
         sim = checkpoint.sim_config
         self.actions_goal_frame = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
         self.planner = RolloutPlanner(
-            _TracedPerCrowdSize(checkpoint.q_net), _TracedPerCrowdSize(checkpoint.env_model),
-            self.actions_goal_frame, sim.reward,
+            checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.actions_goal_frame, sim.reward,
             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
                           discount=0.9 ** (sim.time_step * sim.robot_v_pref)))
+        self._plan_world = _TracedPerCrowdSize(_WorldFramePlan(self.planner))
         self.name = name or ("sg_dqn" if depth > 0 else "dueling_dqn")
         self.last_action: int | None = None
 
@@ -171,9 +188,7 @@ class SGDQNPolicy:
         robot, humans = validate_state(robot, humans)
         r = torch.as_tensor(robot, dtype=torch.float32)[None]
         h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        rg, hg = to_goal_frame(r, h)
-        mask = torch.ones(1, h.shape[1], dtype=torch.bool)
-        action = int(self.planner.plan(rg, hg, mask)[0])
+        action = int(self._plan_world(r, h)[0])
         self.last_action = action
         world = goal_frame_to_world(self.actions_goal_frame[action].double().numpy(), robot)
         return np.asarray(world, dtype=np.float64)

@@ -27,7 +27,7 @@ import torch
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import BatchCrowdSim, Outcome
-from crowd_sim_node.frames import action_table, goal_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import N_ACTIONS, action_table, goal_frame_to_world, to_goal_frame
 from crowd_sim_node.metrics import compute_metrics, discounted_return_per_step
 
 from .evaluate import run_batched_episodes
@@ -109,6 +109,10 @@ class ReplayMemory:
         self.done = torch.zeros(capacity)
         self.pred_target = torch.zeros(capacity, n_humans, 5)
         """The humans at t+1 in the goal frame of t: what the environment model must predict."""
+        self.next_target_q = torch.zeros(capacity, N_ACTIONS)
+        """Q_target(s', .) per transition, cached: the target network changes only every C episodes, so
+        its values are computed once per transition and copy (:meth:`sync_target_q`), not per minibatch."""
+        self.target_stale = torch.ones(capacity, dtype=torch.bool)
 
     def add(self, world_robot: np.ndarray, world_humans: np.ndarray, action: np.ndarray, reward: np.ndarray,
             next_world_robot: np.ndarray, next_world_humans: np.ndarray, done: np.ndarray,
@@ -132,55 +136,94 @@ class ReplayMemory:
         self.next_mask[idx] = t(next_mask)
         self.done[idx] = t(done, dtype=torch.float32)
         self.pred_target[idx] = t(target, dtype=torch.float32)
+        self.target_stale[idx] = True
         self.pos = int((self.pos + n) % self.capacity)
         self.size = int(min(self.size + n, self.capacity))
 
+    CACHE_FIELDS = ("next_target_q", "target_stale")
+
     def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
+        """A uniform minibatch: every field, plus ``next_target_q`` (valid after :meth:`sync_target_q`)."""
         idx = torch.randint(0, self.size, (batch_size,))
-        return {f: getattr(self, f)[idx] for f in self.FIELDS}
+        return {f: getattr(self, f)[idx] for f in self.FIELDS + ("next_target_q",)}
+
+    def invalidate_target_q(self) -> None:
+        """The target network changed: every cached Q_target(s', .) must be recomputed."""
+        self.target_stale[:] = True
+
+    @torch.no_grad()
+    def sync_target_q(self, target_net: DuelingQNetwork, chunk: int = 4096) -> None:
+        """Compute Q_target(s', .) for the transitions added (or invalidated) since the last call."""
+        stale = torch.nonzero(self.target_stale[: self.size]).squeeze(1)
+        for start in range(0, len(stale), chunk):
+            i = stale[start:start + chunk]
+            self.next_target_q[i] = target_net(self.next_robot[i], self.next_humans[i], self.next_mask[i])
+        self.target_stale[stale] = False
 
     def state_dict(self) -> dict:
-        return {"size": self.size, "pos": self.pos, **{f: getattr(self, f)[: self.size].clone() for f in self.FIELDS}}
+        return {"size": self.size, "pos": self.pos,
+                **{f: getattr(self, f)[: self.size].clone() for f in self.FIELDS + self.CACHE_FIELDS}}
 
     def load_state_dict(self, state: dict) -> None:
         self.size, self.pos = state["size"], state["pos"]
-        for f in self.FIELDS:
-            getattr(self, f)[: self.size] = state[f]
+        for f in self.FIELDS + self.CACHE_FIELDS:
+            if f in state:
+                getattr(self, f)[: self.size] = state[f]
 
 
 # ---------------------------------------------------------------------------------------------------
 # The two updates of one minibatch
 # ---------------------------------------------------------------------------------------------------
-def td_update(q_net: DuelingQNetwork, target_net: DuelingQNetwork, optimizer: torch.optim.Optimizer,
-              batch: dict[str, torch.Tensor], step_discount: float, double_dqn: bool) -> float:
-    """One Q step: loss = mean (y - Q(s, a))^2, y = r + gamma (1 - done) Q'(s', a')."""
+def td_loss(q_net: DuelingQNetwork, target_net: DuelingQNetwork | None, batch: dict[str, torch.Tensor],
+            step_discount: float, double_dqn: bool) -> torch.Tensor:
+    """mean (y - Q(s, a))^2 with y = r + gamma (1 - done) Q'(s', a'); a' = argmax Q(s', .) (Double DQN) or
+    argmax Q'(s', .). Q'(s', .) is ``batch["next_target_q"]`` when ``target_net`` is None (the cache)."""
     q_sa = q_net(batch["robot"], batch["humans"], batch["mask"]).gather(1, batch["action"][:, None]).squeeze(1)
     with torch.no_grad():
-        next_target = target_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
+        if target_net is None:
+            next_target = batch["next_target_q"]
+        else:
+            next_target = target_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
         if double_dqn:
             next_online = q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
             next_value = next_target.gather(1, next_online.argmax(1, keepdim=True)).squeeze(1)
         else:
             next_value = next_target.max(1).values
         td_target = batch["reward"] + step_discount * (1.0 - batch["done"]) * next_value
-    loss = torch.mean((td_target - q_sa) ** 2)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    optimizer.step()
-    return loss.item()
+    return torch.mean((td_target - q_sa) ** 2)
 
 
-def model_update(env_model: EnvironmentModel, optimizer: torch.optim.Optimizer,
-                 batch: dict[str, torch.Tensor]) -> float:
-    """One environment-model step: MSE between predicted and real next human states (goal frame of t)."""
+def model_loss(env_model: EnvironmentModel, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """MSE between predicted and real next human states (goal frame of t), padding excluded."""
     pred = env_model(batch["robot"], batch["humans"], batch["mask"])
     err = (pred - batch["pred_target"]) ** 2
     m = batch["mask"][..., None].float()
-    loss = (err * m).sum() / (m.sum() * err.shape[-1]).clamp(min=1.0)
+    return (err * m).sum() / (m.sum() * err.shape[-1]).clamp(min=1.0)
+
+
+def td_update(q_net: DuelingQNetwork, target_net: DuelingQNetwork | None, optimizer: torch.optim.Optimizer,
+              batch: dict[str, torch.Tensor], step_discount: float, double_dqn: bool) -> float:
+    """One Q step on :func:`td_loss`; returns the loss."""
+    loss = td_loss(q_net, target_net, batch, step_discount, double_dqn)
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     optimizer.step()
     return loss.item()
+
+
+def joint_update(q_net: DuelingQNetwork, env_model: EnvironmentModel, optimizer: torch.optim.Optimizer,
+                 batch: dict[str, torch.Tensor], step_discount: float, double_dqn: bool) -> tuple[float, float]:
+    """One Q step and one environment-model step on the same minibatch, with cached target values.
+
+    The two networks share no parameters, so one backward of the summed losses and one Adam step over
+    both parameter sets give exactly the two separate updates (Adam is per parameter), at less overhead.
+    """
+    q_l = td_loss(q_net, None, batch, step_discount, double_dqn)
+    m_l = model_loss(env_model, batch)
+    optimizer.zero_grad(set_to_none=True)
+    (q_l + m_l).backward()
+    optimizer.step()
+    return q_l.item(), m_l.item()
 
 
 def epsilon_at(cfg: TrainConfig, episode: int) -> float:
@@ -220,8 +263,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
     q_net, target_net, env_model = DuelingQNetwork(model_cfg), DuelingQNetwork(model_cfg), EnvironmentModel(model_cfg)
     target_net.load_state_dict(q_net.state_dict())
     target_net.requires_grad_(False)
-    q_opt = torch.optim.Adam(q_net.parameters(), lr=cfg.learning_rate, fused=True)
-    m_opt = torch.optim.Adam(env_model.parameters(), lr=cfg.learning_rate, fused=True)
+    # One Adam over both networks = Adam for Q and Adam for the model with the same lr (it is per parameter).
+    optimizer = torch.optim.Adam([*q_net.parameters(), *env_model.parameters()], lr=cfg.learning_rate, fused=True)
     memory = ReplayMemory(cfg.replay_capacity, sim_cfg.human_num)
     actions_goal = torch.as_tensor(action_table(sim_cfg.robot_v_pref), dtype=torch.float32)
     planner = RolloutPlanner(q_net, env_model, actions_goal, sim_cfg.reward,
@@ -239,7 +282,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
             raise ValueError(f"--resume: {state_path} was written with a different config: {st['train_config']}")
         q_net.load_state_dict(st["q_net"]); target_net.load_state_dict(st["target_net"])
         env_model.load_state_dict(st["env_model"])
-        q_opt.load_state_dict(st["q_opt"]); m_opt.load_state_dict(st["m_opt"])
+        optimizer.load_state_dict(st["optimizer"])
         memory.load_state_dict(st["memory"])
         torch.set_rng_state(st["torch_rng"]); np.random.set_state(st["np_rng"]); random.setstate(st["py_rng"])
         explore_rng.bit_generator.state = st["explore_rng"]
@@ -282,7 +325,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
             save_checkpoint(out / "best.pt", q_net, env_model, sim_cfg, dict(info, selected_as_best=True))
         torch.save({
             "train_config": cfg.to_dict(), "q_net": q_net.state_dict(), "target_net": target_net.state_dict(),
-            "env_model": env_model.state_dict(), "q_opt": q_opt.state_dict(), "m_opt": m_opt.state_dict(),
+            "env_model": env_model.state_dict(), "optimizer": optimizer.state_dict(),
             "memory": memory.state_dict(), "torch_rng": torch.get_rng_state(), "np_rng": np.random.get_state(),
             "py_rng": random.getstate(), "explore_rng": explore_rng.bit_generator.state,
             "episodes_done": episodes_done, "best": best, "elapsed": info["wall_time_s"],
@@ -336,10 +379,12 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
                 episodes_done += 1
                 q_losses, m_losses = [], []
                 if memory.size >= cfg.batch_size:
+                    memory.sync_target_q(target_net)
                     for _ in range(cfg.updates_per_episode):
-                        batch = memory.sample(cfg.batch_size)
-                        q_losses.append(td_update(q_net, target_net, q_opt, batch, step_discount, cfg.double_dqn))
-                        m_losses.append(model_update(env_model, m_opt, batch))
+                        q_l, m_l = joint_update(q_net, env_model, optimizer, memory.sample(cfg.batch_size),
+                                                step_discount, cfg.double_dqn)
+                        q_losses.append(q_l)
+                        m_losses.append(m_l)
                 outcome = Outcome(int(info.outcome[slot])).name.lower()
                 rewards = ep_rewards[slot]
                 history.append({
@@ -366,6 +411,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
         if sims.done.all() and started == block_end == episodes_done:
             if episodes_done % cfg.target_update_episodes == 0 or episodes_done == cfg.episodes:
                 target_net.load_state_dict(q_net.state_dict())
+                memory.invalidate_target_q()
             validate_and_checkpoint()
     if bar is not None:
         bar.close()

@@ -2,6 +2,7 @@
 checkpoints, and exact resume of training."""
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 
@@ -15,7 +16,7 @@ from crowd_sim_node.frames import action_table, to_goal_frame
 from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig
 from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner
 from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint, save_checkpoint
-from sg_dqn_nav.train import ReplayMemory, TrainConfig, td_update, train
+from sg_dqn_nav.train import ReplayMemory, TrainConfig, joint_update, model_loss, td_update, train
 
 torch.set_num_threads(1)
 ACTIONS = torch.as_tensor(action_table(), dtype=torch.float32)
@@ -102,6 +103,21 @@ def test_goal_frame_makes_q_invariant_to_rotating_the_scene(nets):
         v = policy.predict(r2, h2)
         assert policy.last_action == a0
         assert np.allclose(v, rot @ v0, atol=1e-5)
+
+
+@pytest.mark.parametrize("depth", [0, 1, 2])
+def test_traced_predict_chooses_what_the_eager_planner_chooses(nets, depth):
+    """predict() runs one TorchScript trace per crowd size; it must decide exactly as the eager planner."""
+    q_net, env_model = nets
+    ck = type("Ck", (), {"q_net": q_net, "env_model": env_model, "sim_config": SimConfig()})
+    policy = SGDQNPolicy(ck, depth=depth, width=10)
+    eager = RolloutPlanner(q_net, env_model, ACTIONS, RewardConfig(), PlannerConfig(depth=depth, width=10))
+    rng = np.random.default_rng(depth)
+    for n in (0, 1, 4, 10):
+        for _ in range(20):
+            robot, humans = random_world_state(rng, n)
+            policy.predict(robot, humans)
+            assert policy.last_action == int(eager.plan(*as_batch(robot, humans))[0])
 
 
 class StubQ(nn.Module):
@@ -216,6 +232,52 @@ def test_double_dqn_target_and_done_masking():
     assert td_update(q_net, target, frozen, batch, GAMMA, double_dqn=False) == pytest.approx(expected_plain, rel=1e-5)
     # done transitions bootstrap nothing: their target is the reward alone
     assert torch.allclose(y[batch["done"] == 1], batch["reward"][batch["done"] == 1])
+
+
+def test_joint_update_with_cached_targets_equals_the_two_separate_updates():
+    """One backward + one Adam over both networks with Q_target(s') from the replay cache gives the
+    paper's two updates (Q with a live target network, then the environment model)."""
+    torch.manual_seed(3)
+    rng = np.random.default_rng(3)
+    mem = ReplayMemory(64, 3)
+    states = [random_world_state(rng, 3) for _ in range(40)]
+    robots, humans = np.stack([s[0] for s in states]), np.stack([s[1] for s in states])
+    mem.add(robots, humans, rng.integers(0, 81, 40), rng.normal(size=40), robots, humans + 0.05,
+            (rng.random(40) < 0.3).astype(float))
+    q_a, m_a, target = DuelingQNetwork(), EnvironmentModel(), DuelingQNetwork()
+    q_b, m_b = copy.deepcopy(q_a), copy.deepcopy(m_a)
+    opt_q, opt_m = torch.optim.Adam(q_a.parameters(), lr=1e-3), torch.optim.Adam(m_a.parameters(), lr=1e-3)
+    opt_joint = torch.optim.Adam([*q_b.parameters(), *m_b.parameters()], lr=1e-3)
+    mem.sync_target_q(target)
+    assert not mem.target_stale[: mem.size].any()
+    for _ in range(3):
+        batch = mem.sample(16)
+        loss_q = td_update(q_a, target, opt_q, batch, GAMMA, double_dqn=True)
+        opt_m.zero_grad()
+        model_loss(m_a, batch).backward()
+        opt_m.step()
+        joint_q, _ = joint_update(q_b, m_b, opt_joint, batch, GAMMA, double_dqn=True)
+        assert joint_q == pytest.approx(loss_q, rel=1e-5)
+    for a, b in [(q_a, q_b), (m_a, m_b)]:
+        for (name, pa), pb in zip(a.named_parameters(), b.parameters()):
+            assert torch.allclose(pa, pb, atol=1e-6), name
+    # a new transition and a target copy make the cache stale again
+    mem.add(robots[:1], humans[:1], np.array([0]), np.zeros(1), robots[:1], humans[:1], np.zeros(1))
+    assert mem.target_stale[40] and not mem.target_stale[:40].any()
+    mem.invalidate_target_q()
+    assert mem.target_stale[: mem.size].all()
+
+
+def test_folded_attention_equals_the_layers_applied_in_turn():
+    torch.manual_seed(4)
+    layer = EnvironmentModel().encoder.layers[0]
+    h = torch.randn(3, 5, 32)
+    adjacency = torch.ones(3, 5, 5, dtype=torch.bool)
+    _, alpha = layer(h, adjacency)
+    q = layer.att_q(layer.query(h))
+    k = layer.att_k(layer.key(h))
+    expected = torch.softmax(torch.nn.functional.leaky_relu(q + k.transpose(1, 2), 0.2), dim=-1)
+    assert torch.allclose(alpha, expected, atol=1e-6)
 
 
 def test_replay_memory_stores_goal_frame_and_model_targets():
