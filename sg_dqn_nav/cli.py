@@ -106,6 +106,30 @@ def _cmd_train(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_select(args: argparse.Namespace) -> int:
+    import shutil
+
+    import torch
+
+    from crowd_sim_node.metrics import format_table
+
+    from .selection import select_checkpoint
+
+    torch.set_num_threads(args.threads)
+    winner, candidates = select_checkpoint(args.run, val_cases=args.val_cases, top=args.top,
+                                           min_episode=args.min_episode)
+    print(f"{args.run}: the top {len(candidates)} checkpoints by their 100-case validation, "
+          f"re-validated on validation cases 0..{args.val_cases - 1} (sg_dqn, d = 1, k = 10)")
+    print(format_table([(f"episode {c.episode} (val100 {c.val100.get('success', float('nan')):.2f})", c.val)
+                        for c in candidates]))
+    print(f"selected: {winner.path} (episode {winner.episode})")
+    if args.copy_to:
+        Path(args.copy_to).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(winner.path, args.copy_to)
+        print(f"copied to {args.copy_to}")
+    return 0
+
+
 def _cmd_bag_metrics(args: argparse.Namespace) -> int:
     from .ros.bags import bag_metrics, format_report
 
@@ -215,6 +239,16 @@ def build_parser() -> argparse.ArgumentParser:
                         "--set terminal_transitions=false --set epsilon_decay_episodes=5000; repeatable")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
+    p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")
+    p.add_argument("--val-cases", type=_positive_int, default=500, help="validation cases (default 500)")
+    p.add_argument("--top", type=_positive_int, default=6,
+                   help="re-validate this many checkpoints, the best by their 100-case validation (default 6)")
+    p.add_argument("--min-episode", type=_non_negative_int, default=0, help="ignore earlier checkpoints")
+    p.add_argument("--copy-to", default=None, help="copy the selected checkpoint here")
+    p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")
+    p.set_defaults(func=_cmd_select)
 
     p = sub.add_parser("bag-metrics", help="the paper's metrics from a folder of recorded episode bags (no ROS graph)")
     p.add_argument("folder", type=Path, help="a bag folder, or a folder of bags (the recorder's output_dir)")

@@ -18,6 +18,7 @@ import dataclasses
 import json
 import math
 import random
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -319,6 +320,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
         info = {"episodes": episodes_done, "seed": cfg.seed, "val": metrics, "train_config": cfg.to_dict(),
                 "wall_time_s": elapsed_before + time.perf_counter() - t_start}
         save_checkpoint(out / "last.pt", q_net, env_model, sim_cfg, info)
+        # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
+        shutil.copyfile(out / "last.pt", out / f"ckpt_{episodes_done}.pt")
         score = (metrics["success"], metrics["avg_return"])
         if best is None or score > tuple(best["score"]):
             best = {"score": list(score), "episode": episodes_done, "val": metrics}

@@ -78,3 +78,21 @@ def test_bad_arguments_exit_non_zero_with_a_clear_message(args, message):
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr
     assert message in proc.stderr, proc.stderr
+
+
+def test_select_revalidates_the_checkpoints_of_a_run_and_copies_the_winner(tmp_path: Path):
+    run = tmp_path / "run"
+    proc = _cli("train", "--scenario", "simple", "--seed", "1", "--out", str(run), "--episodes", "2",
+                "--set", "val_interval=1", "--set", "target_update_episodes=1", "--set", "val_cases=2",
+                "--set", "batch_size=8", "--set", "updates_per_episode=2", "--set", "replay_capacity=200",
+                "--set", "parallel_envs=1", "--no-progress")
+    assert proc.returncode == 0, proc.stderr
+    proc = _cli("select", str(run), "--val-cases", "3", "--top", "2", "--copy-to", str(tmp_path / "chosen.pt"))
+    assert proc.returncode == 0, proc.stderr
+    assert "re-validated on validation cases 0..2" in proc.stdout
+    assert proc.stdout.count("| episode ") == 2
+    chosen = proc.stdout.split("selected: ")[1].split(" (episode")[0]
+    assert (tmp_path / "chosen.pt").read_bytes() == Path(chosen).read_bytes()
+    empty = _cli("select", str(tmp_path / "nothing"))
+    assert empty.returncode != 0 and "Traceback" not in empty.stderr
+    assert "holds no ckpt_<episode>.pt" in empty.stderr

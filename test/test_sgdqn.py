@@ -15,6 +15,7 @@ from crowd_sim_node.config import RewardConfig, SimConfig
 from crowd_sim_node.frames import action_table, to_goal_frame
 from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig
 from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner
+from sg_dqn_nav.selection import select_checkpoint, validate_checkpoint
 from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint, save_checkpoint
 from sg_dqn_nav.train import ReplayMemory, TrainConfig, joint_update, model_loss, td_update, train
 
@@ -355,6 +356,16 @@ def test_training_writes_its_files_and_resumes_exactly(tmp_path: Path):
         assert (straight / name).exists(), name
     ck = load_checkpoint(straight / "last.pt")
     assert ck.meta["train_info"]["episodes"] == 6
+    assert sorted(p.name for p in straight.glob("ckpt_*.pt")) == ["ckpt_0.pt", "ckpt_3.pt", "ckpt_6.pt"]
+    # `sg-dqn-nav select`: the top 2 by their 3-case validation, re-validated on 4 validation cases
+    winner, candidates = select_checkpoint(straight, val_cases=4, top=2)
+    assert len(candidates) == 2 and all(c.val["cases"] == 4 for c in candidates)
+    assert winner in candidates
+    assert (winner.val["success"], winner.val["avg_return"]) == max((c.val["success"], c.val["avg_return"])
+                                                                    for c in candidates)
+    again = validate_checkpoint(winner.path, 4)  # deterministic
+    assert {k: v for k, v in again.items() if k != "run_time_ms"} == {k: v for k, v in winner.val.items()
+                                                                      if k != "run_time_ms"}
     # the same run interrupted after 3 episodes and resumed gives bit-identical weights
     split = tmp_path / "split"
     cfg3 = TrainConfig(**dict(TINY, episodes=3))

@@ -1,0 +1,82 @@
+"""Choosing the checkpoint to ship: re-validate a training run's periodic checkpoints on more cases.
+
+Training validates on the paper's 100 validation cases every 500 episodes and keeps ``best.pt``. Late in
+training most checkpoints score 0.99-1.00 there, so the choice among them is decided by one or two
+episodes. :func:`select_checkpoint` takes the ``top`` checkpoints by that 100-case score and runs each
+on ``val_cases`` validation cases (never test cases) with the shipped planner (d = 1, k = 10); the
+winner has the highest (success, average return). docs/design.md explains why this is our default.
+"""
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+
+from crowd_sim_node.frames import action_table
+from crowd_sim_node.metrics import compute_metrics
+
+from .evaluate import run_batched_episodes
+from .planner import PlannerConfig, RolloutPlanner
+from .sgdqn import load_checkpoint
+from .train import make_batch_policy
+
+_CKPT = re.compile(r"ckpt_(\d+)\.pt$")
+
+
+@dataclass
+class Candidate:
+    path: Path
+    episode: int
+    val100: dict
+    """The metrics stored at training time (the first 100 validation cases)."""
+    val: dict | None = None
+    """The metrics on ``val_cases`` validation cases (filled for the re-validated candidates)."""
+
+
+def validate_checkpoint(path: str | Path, val_cases: int, depth: int = 1, width: int = 10,
+                        batch: int = 100) -> dict:
+    """The paper's metrics of a checkpoint (SG-DQN, depth d, width k) on validation cases 0..val_cases-1."""
+    ck = load_checkpoint(path)
+    sim = ck.sim_config
+    actions = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
+    planner = RolloutPlanner(ck.q_net, ck.env_model, actions, sim.reward,
+                             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
+                                           discount=0.9 ** (sim.time_step * sim.robot_v_pref)))
+    policy = make_batch_policy(planner, actions)
+    records = []
+    for start in range(0, val_cases, batch):
+        records += run_batched_episodes(policy, sim, "val", list(range(start, min(val_cases, start + batch))))
+    metrics = compute_metrics(records, sim.time_limit, sim.time_step, 0.9, sim.robot_v_pref)
+    metrics["run_time_ms"] = float("nan")  # batched episodes: no per-decision time
+    return metrics
+
+
+def list_candidates(run_dir: str | Path) -> list[Candidate]:
+    """Every ``ckpt_<episode>.pt`` of a training run with its training-time validation metrics."""
+    out = []
+    for path in sorted(Path(run_dir).glob("ckpt_*.pt")):
+        m = _CKPT.search(path.name)
+        if m is None:
+            continue
+        info = torch.load(path, map_location="cpu", weights_only=False).get("train_info", {})
+        out.append(Candidate(path, int(info.get("episodes", m.group(1))), info.get("val", {})))
+    if not out:
+        raise ValueError(f"{run_dir} holds no ckpt_<episode>.pt files (written by `sg-dqn-nav train`)")
+    return sorted(out, key=lambda c: c.episode)
+
+
+def select_checkpoint(run_dir: str | Path, val_cases: int = 500, top: int = 6,
+                      min_episode: int = 0) -> tuple[Candidate, list[Candidate]]:
+    """Re-validate the ``top`` checkpoints (by their 100-case (success, return)) of episode >=
+    ``min_episode`` on ``val_cases`` cases; returns (winner, re-validated candidates in episode order)."""
+    pool = [c for c in list_candidates(run_dir) if c.episode >= min_episode]
+    if not pool:
+        raise ValueError(f"{run_dir}: no checkpoint from episode {min_episode} on")
+    ranked = sorted(pool, key=lambda c: (c.val100.get("success", 0.0), c.val100.get("avg_return", 0.0),
+                                         c.episode), reverse=True)[:top]
+    for c in ranked:
+        c.val = validate_checkpoint(c.path, val_cases)
+    winner = max(ranked, key=lambda c: (c.val["success"], c.val["avg_return"], c.episode))
+    return winner, sorted(ranked, key=lambda c: c.episode)
