@@ -242,9 +242,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
     p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")
-    p.add_argument("--val-cases", type=_positive_int, default=500, help="validation cases (default 500)")
-    p.add_argument("--top", type=_positive_int, default=6,
-                   help="re-validate this many checkpoints, the best by their 100-case validation (default 6)")
+    p.add_argument("--val-cases", type=_positive_int, default=1000, help="validation cases (default 1000)")
+    p.add_argument("--top", type=_positive_int, default=8,
+                   help="re-validate this many checkpoints, the best by their 100-case validation (default 8)")
     p.add_argument("--min-episode", type=_non_negative_int, default=0, help="ignore earlier checkpoints")
     p.add_argument("--copy-to", default=None, help="copy the selected checkpoint here")
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")

@@ -67,7 +67,7 @@ def list_candidates(run_dir: str | Path) -> list[Candidate]:
     return sorted(out, key=lambda c: c.episode)
 
 
-def select_checkpoint(run_dir: str | Path, val_cases: int = 500, top: int = 6,
+def select_checkpoint(run_dir: str | Path, val_cases: int = 1000, top: int = 8,
                       min_episode: int = 0) -> tuple[Candidate, list[Candidate]]:
     """Re-validate the ``top`` checkpoints (by their 100-case (success, return)) of episode >=
     ``min_episode`` on ``val_cases`` cases; returns (winner, re-validated candidates in episode order)."""
