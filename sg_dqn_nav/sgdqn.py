@@ -165,6 +165,7 @@ class SGDQNPolicy:
         self.checkpoint = checkpoint
         sim = checkpoint.sim_config
         self.actions_goal_frame = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
+        self._actions_float64 = self.actions_goal_frame.double().numpy()  # the planner's table, for predict()
         self.planner = RolloutPlanner(
             checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.actions_goal_frame, sim.reward,
             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
@@ -188,9 +189,9 @@ class SGDQNPolicy:
         robot, humans = validate_state(robot, humans)
         r = torch.as_tensor(robot, dtype=torch.float32)[None]
         h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        action = int(self._plan_world(r, h)[0])
+        action = int(self._plan_world(r, h).item())
         self.last_action = action
-        world = goal_frame_to_world(self.actions_goal_frame[action].double().numpy(), robot)
+        world = goal_frame_to_world(self._actions_float64[action], robot)
         return np.asarray(world, dtype=np.float64)
 
     @torch.no_grad()
