@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduce docs/results.md: the paper's tables on test cases 0..999 for both scenarios (shipped models),
-# then the benchmarks. Writes outputs/*.json and outputs/*.txt. About 15 min on the 2-core dev machine.
+# then the benchmarks. Writes outputs/*.json and outputs/*.txt. About 10 min on the 2-core dev machine.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$REPO/scripts/bootstrap.sh"
