@@ -279,6 +279,9 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
     state_path = out / "train_state.pt"
     if resume and state_path.exists():
         st = torch.load(state_path, map_location="cpu", weights_only=False)
+        if "optimizer" not in st:
+            raise ValueError(f"--resume: {state_path} was written by an older sg_dqn_nav (separate Q and model "
+                             f"optimizers); it cannot continue exactly: start a new --out folder")
         if st["train_config"] != cfg.to_dict():
             raise ValueError(f"--resume: {state_path} was written with a different config: {st['train_config']}")
         q_net.load_state_dict(st["q_net"]); target_net.load_state_dict(st["target_net"])

@@ -382,3 +382,8 @@ def test_resume_refuses_a_different_config(tmp_path: Path):
     train(TrainConfig(**dict(TINY, episodes=3)), tmp_path, progress=False)
     with pytest.raises(ValueError, match="different config"):
         train(TrainConfig(**dict(TINY, episodes=3, learning_rate=1e-3)), tmp_path, resume=True, progress=False)
+    state = torch.load(tmp_path / "train_state.pt", weights_only=False)
+    state["q_opt"] = state.pop("optimizer")  # the layout before Q and the model shared one Adam
+    torch.save(state, tmp_path / "train_state.pt")
+    with pytest.raises(ValueError, match="older sg_dqn_nav"):
+        train(TrainConfig(**dict(TINY, episodes=6)), tmp_path, resume=True, progress=False)
