@@ -8,7 +8,7 @@ validation cases and the target copy every C = 500 episodes, checkpoints.
 Throughput (documented in docs/design.md): ``parallel_envs`` episodes are collected at once with the
 batched simulator and one batched planner call per step; every finished episode is followed by
 ``updates_per_episode`` (50) minibatch updates, the paper's ratio of gradient steps to experience.
-Collection drains at every 500-episode boundary, so validation, the target copy and the checkpoint
+Collection drains at every validation point and target copy (500 episodes), so validation, the target copy and the checkpoint
 happen at exact episode counts and a resumed run continues exactly.
 """
 from __future__ import annotations
@@ -348,7 +348,9 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
 
     obs = sims.observe()
     while episodes_done < cfg.episodes:
-        block_end = min(cfg.episodes, (episodes_done // cfg.val_interval + 1) * cfg.val_interval)
+        # collection drains at every validation point and every target copy, so both happen at exact counts
+        block_end = min(cfg.episodes, (episodes_done // cfg.val_interval + 1) * cfg.val_interval,
+                        (episodes_done // cfg.target_update_episodes + 1) * cfg.target_update_episodes)
         # ---- start episodes in free slots, up to the next validation boundary
         for slot in range(cfg.parallel_envs):
             if sims.done[slot] and started < block_end:
@@ -418,7 +420,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
             if episodes_done % cfg.target_update_episodes == 0 or episodes_done == cfg.episodes:
                 target_net.load_state_dict(q_net.state_dict())
                 memory.invalidate_target_q()
-            validate_and_checkpoint()
+            if episodes_done % cfg.val_interval == 0 or episodes_done == cfg.episodes:
+                validate_and_checkpoint()
     if bar is not None:
         bar.close()
     plot_training_curves(out, history)

@@ -3,6 +3,7 @@ checkpoints, and exact resume of training."""
 from __future__ import annotations
 
 import copy
+import json
 import math
 from pathlib import Path
 
@@ -387,3 +388,18 @@ def test_resume_refuses_a_different_config(tmp_path: Path):
     torch.save(state, tmp_path / "train_state.pt")
     with pytest.raises(ValueError, match="older sg_dqn_nav"):
         train(TrainConfig(**dict(TINY, episodes=6)), tmp_path, resume=True, progress=False)
+
+
+def test_target_copies_follow_their_own_period(tmp_path: Path, monkeypatch):
+    """target_update_episodes shorter than val_interval: the target is still copied every C episodes."""
+    copies: list[int] = []
+    real = ReplayMemory.invalidate_target_q
+
+    def counting(self):
+        copies.append(1)
+        real(self)
+
+    monkeypatch.setattr(ReplayMemory, "invalidate_target_q", counting)
+    train(TrainConfig(**dict(TINY, episodes=6, val_interval=6, target_update_episodes=2)), tmp_path, progress=False)
+    assert len(copies) == 3  # after episodes 2, 4 and 6
+    assert [v["episode"] for v in json.loads((tmp_path / "val_log.json").read_text())] == [0, 6]

@@ -36,4 +36,4 @@ def test_short_training_improves_the_greedy_q_policy(tmp_path: Path):
     trained = load_checkpoint(tmp_path / "last.pt")
     cases = list(range(30))
     before, after = greedy_val_return(untrained, cases), greedy_val_return(trained, cases)
-    assert after > before + 0.2, (before, after)  # seeded run: -1.39 -> -1.09 on this machine
+    assert after > before + 0.2, (before, after)  # seeded run: -1.39 -> 1.32 on this machine (success 0.10 -> 0.47)
