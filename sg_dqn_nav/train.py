@@ -168,8 +168,7 @@ class ReplayMemory:
     def load_state_dict(self, state: dict) -> None:
         self.size, self.pos = state["size"], state["pos"]
         for f in self.FIELDS + self.CACHE_FIELDS:
-            if f in state:
-                getattr(self, f)[: self.size] = state[f]
+            getattr(self, f)[: self.size] = state[f]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -351,7 +350,7 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
         # collection drains at every validation point and every target copy, so both happen at exact counts
         block_end = min(cfg.episodes, (episodes_done // cfg.val_interval + 1) * cfg.val_interval,
                         (episodes_done // cfg.target_update_episodes + 1) * cfg.target_update_episodes)
-        # ---- start episodes in free slots, up to the next validation boundary
+        # ---- start episodes in free slots, up to the block boundary
         for slot in range(cfg.parallel_envs):
             if sims.done[slot] and started < block_end:
                 sims.reset_episode(slot, "train", started)
