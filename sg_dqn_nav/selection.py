@@ -14,12 +14,10 @@ from pathlib import Path
 
 import torch
 
-from crowd_sim_node.frames import action_table
 from crowd_sim_node.metrics import compute_metrics
 
 from .evaluate import run_batched_episodes
-from .planner import PlannerConfig, RolloutPlanner
-from .sgdqn import load_checkpoint
+from .sgdqn import SGDQNPolicy, load_checkpoint
 from .train import make_batch_policy
 
 _CKPT = re.compile(r"ckpt_(\d+)\.pt$")
@@ -38,13 +36,9 @@ class Candidate:
 def validate_checkpoint(path: str | Path, val_cases: int, depth: int = 1, width: int = 10,
                         batch: int = 100) -> dict:
     """The paper's metrics of a checkpoint (SG-DQN, depth d, width k) on validation cases 0..val_cases-1."""
-    ck = load_checkpoint(path)
-    sim = ck.sim_config
-    actions = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
-    planner = RolloutPlanner(ck.q_net, ck.env_model, actions, sim.reward,
-                             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
-                                           discount=0.9 ** (sim.time_step * sim.robot_v_pref)))
-    policy = make_batch_policy(planner, actions)
+    shipped = SGDQNPolicy(load_checkpoint(path), depth=depth, width=width)  # the planner `evaluate` uses
+    sim = shipped.checkpoint.sim_config
+    policy = make_batch_policy(shipped.planner, shipped.actions_goal_frame)
     records = []
     for start in range(0, val_cases, batch):
         records += run_batched_episodes(policy, sim, "val", list(range(start, min(val_cases, start + batch))))
