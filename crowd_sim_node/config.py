@@ -13,6 +13,8 @@ from typing import Any, Mapping
 
 SCENARIOS = ("simple", "complex")
 PHASES = ("train", "val", "test")
+TIMEOUT_RULES = ("reference", "time_limit")
+REGOAL_COUNTS = ("since_regoal", "consecutive")
 
 
 @dataclass(frozen=True)
@@ -73,7 +75,12 @@ class SimConfig:
     time_step: float = 0.25
     """Control period, s."""
     time_limit: float = 30.0
-    """Episode times out when simulated time reaches this, s (code: 29 s through an off-by-one)."""
+    """Nominal episode length, s; when the episode times out is ``timeout_rule``'s business. The
+    metrics count a timed-out episode as this long (code)."""
+    timeout_rule: str = "reference"
+    """'reference' (code): the step that *starts* at simulated time >= ``time_limit`` - 1 s times out
+    (``global_time >= time_limit - 1``: the 117th step of 0.25 s, ending at 29.25 s);
+    'time_limit': the step that *ends* at ``time_limit`` (120 steps)."""
     circle_radius: float = 4.0
     """m."""
     square_width: float = 10.0
@@ -95,9 +102,15 @@ class SimConfig:
     robot_theta: float = math.pi / 2
     """Heading of the holonomic robot, rad; never updated in holonomic mode (code)."""
     regoal: bool = True
-    """Non-stop humans: draw a new goal after ``regoal_steps`` consecutive steps at the goal."""
+    """Non-stop humans: draw a new goal after ``regoal_steps`` steps at the goal."""
     regoal_steps: int = 2
-    """Consecutive steps within the human radius of the goal before a new goal (code: 2)."""
+    """Steps ending within the human radius of the goal before a new goal (code: 2)."""
+    regoal_count: str = "since_regoal"
+    """How those steps are counted: 'since_regoal' (code: every step at the goal since the last new
+    goal counts, the count is reset only by a new goal) or 'consecutive' (leaving the goal resets it)."""
+    regoal_resets_velocity: bool = True
+    """A new goal also sets the human's velocity to zero before its next ORCA step (code:
+    ``human.set(px, py, gx, gy, 0, 0, 0)``); False keeps the velocity."""
     regoal_rule: str = "circle"
     """'circle' (code: new goal on the circle for every human) or 'square' (paper's text)."""
     terminal_priority: tuple[str, ...] = ("timeout", "collision", "success")
@@ -112,6 +125,14 @@ class SimConfig:
             raise ValueError("human counts must be non-negative")
         if not (self.time_step > 0 and self.time_limit > 0):
             raise ValueError("time_step and time_limit must be positive (seconds)")
+        if self.timeout_rule not in TIMEOUT_RULES:
+            raise ValueError(f"timeout_rule must be one of {TIMEOUT_RULES}, got {self.timeout_rule!r}")
+        if self.regoal_count not in REGOAL_COUNTS:
+            raise ValueError(f"regoal_count must be one of {REGOAL_COUNTS}, got {self.regoal_count!r}")
+        if self.timeout_rule == "reference" and self.time_limit - 1.0 <= 0:
+            raise ValueError("timeout_rule 'reference' times out at time_limit - 1 s: time_limit must exceed 1 s")
+        if self.regoal_steps < 1:
+            raise ValueError(f"regoal_steps must be >= 1, got {self.regoal_steps}")
         if self.regoal_rule not in ("circle", "square"):
             raise ValueError(f"regoal_rule must be 'circle' or 'square', got {self.regoal_rule!r}")
         if sorted(self.terminal_priority) != ["collision", "success", "timeout"]:
@@ -123,7 +144,11 @@ class SimConfig:
 
     @property
     def max_steps(self) -> int:
-        """Number of steps after which the episode times out."""
+        """The step (counted from 1) that times out: 117 under the code's rule, 120 under 'time_limit'."""
+        if self.timeout_rule == "reference":
+            # The step k (from 1) starts at (k - 1) * time_step; the first start >= time_limit - 1 times out.
+            # The 1e-9 absorbs float error in the division (the code accumulates global_time instead).
+            return int(math.ceil((self.time_limit - 1.0) / self.time_step - 1e-9)) + 1
         return int(math.ceil(self.time_limit / self.time_step - 1e-9))
 
     @staticmethod

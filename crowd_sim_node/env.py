@@ -19,7 +19,7 @@ import numpy as np
 from .config import SimConfig
 from .orca import CentralizedOrca
 from .reward import compute_reward
-from .scenarios import case_rng, generate_crowd, sample_new_goal
+from .scenarios import case_rng, crowd_rng, generate_crowd, sample_new_goal
 
 ROBOT_DIM = 9
 HUMAN_DIM = 5
@@ -54,6 +54,8 @@ class StepInfo:
     """A non-terminal step with ``min_separation`` below the discomfort distance."""
     time: np.ndarray
     """Simulated time after the step, s."""
+    regoaled: np.ndarray
+    """(B, N) bool (single: (N,)): humans that received a new goal at the end of the step."""
 
 
 class BatchCrowdSim:
@@ -63,12 +65,17 @@ class BatchCrowdSim:
     case id), so an episode's trajectory never depends on which batch it shares.
     """
 
-    def __init__(self, cfg: SimConfig, batch_size: int) -> None:
+    def __init__(self, cfg: SimConfig, batch_size: int, human_num: int | None = None) -> None:
+        """:param human_num: humans per episode; default ``cfg.human_num`` (what ``reset`` needs).
+        Episodes started from a given crowd (:meth:`reset_episode_to`) may use another count."""
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        n = cfg.human_num if human_num is None else int(human_num)
+        if n < 0:
+            raise ValueError(f"human_num must be >= 0, got {human_num}")
         self.cfg = cfg
         self.batch_size = B = batch_size
-        n = cfg.human_num
+        self.human_num = n
         self.robot_pos = np.zeros((B, 2))
         self.robot_vel = np.zeros((B, 2))
         self.robot_goal = np.zeros((B, 2))
@@ -77,34 +84,49 @@ class BatchCrowdSim:
         self.human_goal = np.zeros((B, n, 2))
         self.human_radius = np.full((B, n), cfg.human_radius)
         self.reach_count = np.zeros((B, n), dtype=np.int64)
+        """Steps each human ended within its radius of its goal (see ``SimConfig.regoal_count``)."""
         self.steps = np.zeros(B, dtype=np.int64)
         self.done = np.ones(B, dtype=bool)
         self.phase: list[str | None] = [None] * B
+        """The case's phase; None for an episode started from a given crowd."""
         self.case_id = np.full(B, -1, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * B
         self._orca = [CentralizedOrca(cfg.orca, cfg.time_step) for _ in range(B)]
         self.turning_points: list[list[list[np.ndarray]]] = [[[] for _ in range(n)] for _ in range(B)]
+        # Humans whose goal was replaced since their last step: a second replacement before they move
+        # (an automatic re-goal, then a replayed goal) is the same turn.
+        self._turned = np.zeros((B, n), dtype=bool)
 
     # ------------------------------------------------------------------ reset
-    def reset_episode(self, index: int, phase: str, case_id: int) -> None:
-        """Start episode ``index`` of the batch on case (phase, case_id)."""
-        cfg = self.cfg
-        rng = case_rng(phase, case_id)
-        crowd = generate_crowd(rng, cfg)
+    def _start(self, index: int, rng: np.random.Generator, phase: str | None, case_id: int,
+               position: np.ndarray, goal: np.ndarray, radius: np.ndarray,
+               robot_start: Sequence[float], robot_goal: Sequence[float]) -> None:
         self._rngs[index] = rng
         self.phase[index] = phase
         self.case_id[index] = case_id
-        self.robot_pos[index] = cfg.robot_start
+        self.robot_pos[index] = robot_start
         self.robot_vel[index] = 0.0
-        self.robot_goal[index] = cfg.robot_goal
-        self.human_pos[index] = crowd.position
+        self.robot_goal[index] = robot_goal
+        self.human_pos[index] = position
         self.human_vel[index] = 0.0
-        self.human_goal[index] = crowd.goal
-        self.human_radius[index] = crowd.radius
+        self.human_goal[index] = goal
+        self.human_radius[index] = radius
         self.reach_count[index] = 0
+        self._turned[index] = False
         self.steps[index] = 0
         self.done[index] = False
-        self.turning_points[index] = [[p.copy()] for p in crowd.position]
+        self.turning_points[index] = [[p.copy()] for p in position]
+
+    def reset_episode(self, index: int, phase: str, case_id: int) -> None:
+        """Start episode ``index`` of the batch on case (phase, case_id)."""
+        cfg = self.cfg
+        if self.human_num != cfg.human_num:
+            raise ValueError(f"this batch holds {self.human_num} humans per episode; the {cfg.scenario} "
+                             f"cases have {cfg.human_num}")
+        rng = case_rng(phase, case_id)
+        crowd = generate_crowd(rng, cfg)
+        self._start(index, rng, phase, case_id, crowd.position, crowd.goal, crowd.radius,
+                    cfg.robot_start, cfg.robot_goal)
 
     def reset(self, phase: str, case_ids: Sequence[int]) -> Observation:
         """Start every episode of the batch; ``case_ids`` has one id per episode."""
@@ -113,6 +135,62 @@ class BatchCrowdSim:
         for i, case in enumerate(case_ids):
             self.reset_episode(i, phase, int(case))
         return self.observe()
+
+    def reset_episode_to(self, index: int, humans: np.ndarray, seed: int = 0,
+                         robot_start: Sequence[float] | None = None,
+                         robot_goal: Sequence[float] | None = None) -> None:
+        """Start episode ``index`` from a given crowd instead of a case.
+
+        :param humans: (N, 4) ``[px, py, gx, gy]`` of every human, m, world frame; N = ``human_num``.
+            Velocities start at zero, radii are ``cfg.human_radius``.
+        :param seed: seeds the generator of the humans' later new goals (non-stop humans).
+        :param robot_start: (2,) m; default the scenario's start. :param robot_goal: (2,) m; default
+            the scenario's goal.
+        """
+        humans = _checked_array(humans, (self.human_num, 4), "humans", "[px, py, gx, gy] per human, m")
+        start = _checked_array(self.cfg.robot_start if robot_start is None else robot_start, (2,),
+                               "robot_start", "(x, y) in m")
+        goal = _checked_array(self.cfg.robot_goal if robot_goal is None else robot_goal, (2,),
+                              "robot_goal", "(x, y) in m")
+        self._start(index, crowd_rng(seed), None, -1, humans[:, 0:2].copy(), humans[:, 2:4].copy(),
+                    np.full(self.human_num, self.cfg.human_radius), start, goal)
+
+    def reset_to(self, humans: np.ndarray, seeds: Sequence[int] | None = None) -> Observation:
+        """Start every episode from a given crowd: ``humans`` (B, N, 4) ``[px, py, gx, gy]``, m;
+        ``seeds`` one per episode for the later new goals (default 0, 1, ..)."""
+        humans = np.asarray(humans, dtype=np.float64)
+        if humans.ndim != 3 or humans.shape[0] != self.batch_size:
+            raise ValueError(f"humans must have shape ({self.batch_size}, {self.human_num}, 4), got {humans.shape}")
+        seeds = range(self.batch_size) if seeds is None else seeds
+        if len(seeds) != self.batch_size:
+            raise ValueError(f"need {self.batch_size} seeds, got {len(seeds)}")
+        for b, seed in enumerate(seeds):
+            self.reset_episode_to(b, humans[b], int(seed))
+        return self.observe()
+
+    def set_human_goals(self, index: int, goals: np.ndarray) -> np.ndarray:
+        """Give the humans of episode ``index`` these goals for the coming steps (replay, scripted crowds).
+
+        A goal that differs from the human's current one is a new goal, exactly like an automatic
+        re-goal: its at-goal count restarts and, with ``regoal_resets_velocity``, its velocity is zeroed
+        before the next ORCA step.
+
+        :param goals: (N, 2) m, world frame. :return: (N,) bool, the humans whose goal changed.
+        """
+        goals = _checked_array(goals, (self.human_num, 2), "goals", "(gx, gy) per human, m")
+        changed = (goals != self.human_goal[index]).any(-1)
+        for i in np.flatnonzero(changed):
+            self._new_goal(index, int(i), goals[i])
+        return changed
+
+    def _new_goal(self, b: int, i: int, goal: np.ndarray) -> None:
+        self.human_goal[b, i] = goal
+        self.reach_count[b, i] = 0
+        if self.cfg.regoal_resets_velocity:
+            self.human_vel[b, i] = 0.0
+        if not self._turned[b, i]:
+            self.turning_points[b][i].append(self.human_pos[b, i].copy())
+            self._turned[b, i] = True
 
     # ------------------------------------------------------------ observation
     def observe(self) -> Observation:
@@ -189,24 +267,43 @@ class BatchCrowdSim:
         self.human_vel = np.where(live2[..., None], new_vel, self.human_vel)
         self.steps = steps
         self.done = self.done | done_now
-        if cfg.regoal:
-            self._regoal(live)
+        self._turned &= ~live[:, None]
+        regoaled = self._regoal(live) if cfg.regoal else np.zeros_like(self._turned)
         info = StepInfo(outcome=outcome, min_separation=np.where(live, r.min_separation, np.inf),
-                        discomfort=discomfort, time=self.time)
+                        discomfort=discomfort, time=self.time, regoaled=regoaled)
         return self.observe(), reward, done_now, info
 
-    def _regoal(self, live: np.ndarray) -> None:
-        """Non-stop humans: a new goal after ``regoal_steps`` consecutive steps at the goal."""
+    def _regoal(self, live: np.ndarray) -> np.ndarray:
+        """Non-stop humans: a new goal after ``regoal_steps`` steps at the goal (reference: checked
+        after the step, on the new positions, humans in index order). Returns (B, N) bool: who got one."""
         cfg = self.cfg
         dist = np.sqrt(((self.human_pos - self.human_goal) ** 2).sum(-1))
         at_goal = dist < self.human_radius
-        self.reach_count = np.where(live[:, None], np.where(at_goal, self.reach_count + 1, 0), self.reach_count)
-        for b, i in zip(*np.nonzero(live[:, None] & (self.reach_count >= cfg.regoal_steps))):
+        if cfg.regoal_count == "since_regoal":
+            counted = self.reach_count + at_goal
+        else:
+            counted = np.where(at_goal, self.reach_count + 1, 0)
+        self.reach_count = np.where(live[:, None], counted, self.reach_count)
+        regoaled = live[:, None] & (self.reach_count >= cfg.regoal_steps)
+        for b, i in zip(*np.nonzero(regoaled)):
+            # Goals are drawn one human at a time, each rejected against the goals as they stand then.
             goals = [self.robot_goal[b]] + list(self.human_goal[b])
             radii = [cfg.robot_radius] + list(self.human_radius[b])
-            self.human_goal[b, i] = sample_new_goal(self._rngs[b], cfg, goals, radii)
-            self.reach_count[b, i] = 0
-            self.turning_points[b][i].append(self.human_pos[b, i].copy())
+            self._new_goal(b, i, sample_new_goal(self._rngs[b], cfg, goals, radii))
+        return regoaled
+
+
+def _checked_array(value, shape: tuple[int, ...], name: str, layout: str) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` with finite entries, or a ValueError that says why."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be numbers, {layout}: {exc}") from None
+    if arr.shape != shape:
+        raise ValueError(f"{name} must have shape {shape} ({layout}), got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} contains NaN or inf ({layout})")
+    return arr
 
 
 @dataclass
@@ -218,19 +315,51 @@ class StepResult:
     min_separation: float
     discomfort: bool
     time: float
+    regoaled: np.ndarray
+    """(N,) bool: humans that received a new goal at the end of the step."""
 
 
 class CrowdSim:
-    """Single-episode simulator: ``reset(phase, case_id)`` then ``step(velocity)`` until ``done``."""
+    """Single-episode simulator: ``reset(phase, case_id)`` (or ``reset_to(humans)``) then
+    ``step(velocity)`` until ``done``."""
 
     def __init__(self, cfg: SimConfig | None = None) -> None:
         self.cfg = cfg or SimConfig()
         self._batch = BatchCrowdSim(self.cfg, 1)
 
+    def _batch_of(self, human_num: int) -> BatchCrowdSim:
+        if self._batch.human_num != human_num:
+            self._batch = BatchCrowdSim(self.cfg, 1, human_num)
+        return self._batch
+
     def reset(self, phase: str, case_id: int) -> Observation:
         """Start the case; returns the world-frame observation robot (9,), humans (N, 5)."""
-        obs = self._batch.reset(phase, [case_id])
+        obs = self._batch_of(self.cfg.human_num).reset(phase, [case_id])
         return Observation(obs.robot[0], obs.humans[0])
+
+    def reset_to(self, humans: np.ndarray, seed: int = 0, robot_start: Sequence[float] | None = None,
+                 robot_goal: Sequence[float] | None = None) -> Observation:
+        """Start from a given crowd, like :meth:`reset` for a case.
+
+        :param humans: (N, 4) ``[px, py, gx, gy]`` per human, m, world frame (any N >= 0); velocities
+            start at zero. :param seed: seeds the humans' later new goals.
+        :param robot_start: (2,) m, default the scenario's start. :param robot_goal: (2,) m, default its goal.
+        :return: the observation robot (9,), humans (N, 5).
+        """
+        try:
+            n = len(humans)
+        except TypeError:
+            raise ValueError(f"humans must be an (N, 4) array of [px, py, gx, gy], got {type(humans).__name__}") from None
+        batch = self._batch_of(n)
+        batch.reset_episode_to(0, humans, seed, robot_start, robot_goal)
+        return self.observe()
+
+    def set_human_goals(self, goals: np.ndarray) -> np.ndarray:
+        """Give the humans these goals (N, 2), m, from the next step on; a changed goal is a new goal
+        (count restarted, velocity zeroed as the reference does). Returns (N,) bool: who changed."""
+        if self._batch.done[0]:
+            raise RuntimeError("the episode is over (or was never started): call reset or reset_to first")
+        return self._batch.set_human_goals(0, goals)
 
     def step(self, velocity: Sequence[float]) -> StepResult:
         """Move the robot with a world-frame velocity (vx, vy) in m/s for one time step."""
@@ -239,7 +368,7 @@ class CrowdSim:
         obs, reward, done, info = self._batch.step(np.asarray(velocity, dtype=np.float64).reshape(1, 2))
         return StepResult(Observation(obs.robot[0], obs.humans[0]), float(reward[0]), bool(done[0]),
                           Outcome(int(info.outcome[0])), float(info.min_separation[0]),
-                          bool(info.discomfort[0]), float(info.time[0]))
+                          bool(info.discomfort[0]), float(info.time[0]), info.regoaled[0])
 
     def observe(self) -> Observation:
         obs = self._batch.observe()

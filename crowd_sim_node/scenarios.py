@@ -30,6 +30,15 @@ def case_rng(phase: str, case_id: int) -> np.random.Generator:
     return np.random.Generator(np.random.PCG64(seq))
 
 
+def crowd_rng(seed: int) -> np.random.Generator:
+    """The generator of an episode started from a given crowd (``reset_to``): it draws only the
+    humans' new goals. Its stream is disjoint from every (phase, case id) stream."""
+    if not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+    seq = np.random.SeedSequence([_SEED_SALT, len(PHASES), int(seed)])
+    return np.random.Generator(np.random.PCG64(seq))
+
+
 @dataclass
 class Crowd:
     """Initial humans of a case: arrays of shape (N, 2) / (N,) in the world frame (m)."""

@@ -12,5 +12,6 @@ for scenario in simple complex; do
   sg-dqn-nav table --scenario "$scenario" --cases 1000 --first-case 0 --json-dir outputs --no-progress \
     | tee "outputs/table_$scenario.txt"
 done
+python benchmarks/replay_reference.py | tee outputs/replay_reference.txt
 python benchmarks/bench_sim.py | tee outputs/bench_sim.txt
 python benchmarks/bench_planner.py --model sg_dqn_nav/models/sg_dqn_complex.pt | tee outputs/bench_planner.txt

@@ -17,7 +17,6 @@ def _cmd_orca(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
-    from crowd_sim_node.config import SimConfig
     from crowd_sim_node.metrics import format_table
 
     from .evaluate import evaluate
@@ -26,15 +25,25 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    cfg = SimConfig.for_scenario(args.scenario)
+    cfg = _sim_config(args.scenario, args.sim)
+    crowds = None
+    if args.crowd is not None:
+        from crowd_sim_node.crowd_file import load_crowd_file
+
+        crowds = load_crowd_file(args.crowd)  # before the model loads: a bad file fails fast
     policy = make_policy(args.policy, cfg, args.model, args.planning_depth, args.planning_width)
     metrics, records = evaluate(policy, cfg, first_case=args.first_case, cases=args.cases,
-                                phase=args.phase, progress=not args.no_progress)
-    print(f"{args.policy} on {args.scenario}, {args.phase} cases {args.first_case}..{args.first_case + args.cases - 1}")
+                                phase=args.phase, progress=not args.no_progress, crowds=crowds)
+    if crowds is not None:
+        print(f"{args.policy} on {args.scenario} settings, {len(crowds)} crowd(s) from {args.crowd}")
+    else:
+        print(f"{args.policy} on {args.scenario}, {args.phase} cases {args.first_case}..{args.first_case + args.cases - 1}")
     print(format_table([(args.policy, metrics)]))
     if args.json:
-        payload = dict(metrics, policy=args.policy, scenario=args.scenario, phase=args.phase,
-                       first_case=args.first_case, episodes=[r.to_dict() for r in records])
+        source = {"crowd_file": str(args.crowd)} if crowds is not None else {"phase": args.phase,
+                                                                             "first_case": args.first_case}
+        payload = dict(metrics, policy=args.policy, scenario=args.scenario, **source,
+                       episodes=[r.to_dict() for r in records])
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(payload))
         print(f"wrote {args.json}")
@@ -63,14 +72,13 @@ PAPER_ROWS = {
 def _cmd_table(args: argparse.Namespace) -> int:
     import torch
 
-    from crowd_sim_node.config import SimConfig
     from crowd_sim_node.metrics import format_table
 
     from .evaluate import evaluate
     from .policies import make_policy
 
     torch.set_num_threads(1)
-    cfg = SimConfig.for_scenario(args.scenario)
+    cfg = _sim_config(args.scenario, args.sim)
     rows = []
     for name in args.policies.split(","):
         model = args.model if name in ("sg_dqn", "dueling_dqn") else None
@@ -144,26 +152,61 @@ def _cmd_bag_metrics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _typed_value(key: str, value: str, kind: type, flag: str):
+    if kind is bool:
+        if value.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{flag} {key} needs true or false, got {value!r}")
+        return value.lower() in ("true", "1")
+    try:
+        return kind(value)
+    except ValueError:
+        raise ValueError(f"{flag} {key} needs {'an' if kind is int else 'a'} {kind.__name__}, got {value!r}") from None
+
+
 def _parse_overrides(items: list[str]) -> dict:
     """``KEY=VALUE`` pairs for TrainConfig fields, converted to each field's type."""
     import dataclasses
 
     from .train import TrainConfig
 
-    fields = {f.name: f for f in dataclasses.fields(TrainConfig)}
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
     out: dict = {}
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or key not in fields:
             raise ValueError(f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}")
-        kind = type(getattr(TrainConfig(), key))
-        if kind is bool:
-            if value.lower() not in ("true", "false", "1", "0"):
-                raise ValueError(f"--set {key} needs true or false, got {value!r}")
-            out[key] = value.lower() in ("true", "1")
-        else:
-            out[key] = kind(value)
+        out[key] = _typed_value(key, value, type(getattr(TrainConfig(), key)), "--set")
     return out
+
+
+def _sim_config(scenario: str, items: list[str]):
+    """The scenario's SimConfig with ``--sim KEY=VALUE`` overrides (scalar fields; ``reward.X`` and
+    ``orca.X`` for the nested ones)."""
+    import dataclasses
+
+    from crowd_sim_node.config import SimConfig
+
+    base = SimConfig.for_scenario(scenario)
+    top: dict = {}
+    nested: dict[str, dict] = {"reward": {}, "orca": {}}
+    for item in items:
+        key, sep, value = item.partition("=")
+        group, dot, name = key.partition(".")
+        target = getattr(base, group) if dot and group in nested else base
+        field = name if dot and group in nested else key
+        scalars = {f.name for f in dataclasses.fields(target)
+                   if isinstance(getattr(target, f.name), (bool, int, float, str))}
+        if not sep or field not in scalars:
+            choices = sorted(scalars - {"scenario"}) + [f"{g}.<field>" for g in nested]
+            raise ValueError(f"--sim expects KEY=VALUE with KEY one of {choices}, got {item!r}")
+        if field == "scenario":
+            raise ValueError("--sim scenario: use --scenario")
+        typed = _typed_value(key, value, type(getattr(target, field)), "--sim")
+        (nested[group] if target is not base else top)[field] = typed
+    for group, values in nested.items():
+        if values:
+            top[group] = dataclasses.replace(getattr(base, group), **values)
+    return dataclasses.replace(base, **top)
 
 
 def _non_negative_int(text: str) -> int:
@@ -203,12 +246,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--first-case", type=_non_negative_int, default=0, help="first case id (default 0)")
     p.add_argument("--phase", choices=("test", "val", "train"), default="test",
                    help="which case family to draw from (default: test, the held-out cases)")
+    p.add_argument("--crowd", type=Path, default=None, metavar="FILE",
+                   help="run your own starting crowds instead of cases: a JSON/YAML file with 'humans' "
+                        "[[px, py, gx, gy], ...] in m (or 'crowds': [...]; optional robot_start, robot_goal, "
+                        "seed); one episode per crowd, the scenario's settings")
     p.add_argument("--model", default=None, help="checkpoint file for learned policies (default: shipped model)")
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
     p.add_argument("--planning-depth", type=_non_negative_int, default=None,
                    help="SG-DQN planning depth d (default 1; 0 = greedy Q)")
     p.add_argument("--planning-width", type=_positive_int, default=10, help="SG-DQN planning width k (default 10)")
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")
+    p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
+                        "--sim timeout_rule=time_limit --sim regoal_resets_velocity=false; repeatable")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_evaluate)
 
@@ -219,6 +269,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--first-case", type=_non_negative_int, default=0, help="first test case id (default 0)")
     p.add_argument("--model", default=None, help="checkpoint for sg_dqn and dueling_dqn (default: shipped model)")
     p.add_argument("--json-dir", default=None, help="write one JSON per policy (metrics + episodes) here")
+    p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
+                        "--sim timeout_rule=time_limit --sim regoal_resets_velocity=false; repeatable")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=_cmd_table)
 

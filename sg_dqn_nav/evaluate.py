@@ -2,11 +2,12 @@
 from __future__ import annotations
 
 import time
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
 from crowd_sim_node.config import SimConfig
+from crowd_sim_node.crowd_file import CrowdSpec
 from crowd_sim_node.env import BatchCrowdSim, CrowdSim, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics
 
@@ -15,11 +16,21 @@ from .policy import Policy
 
 def run_episode(sim: CrowdSim, policy: Policy, phase: str, case_id: int,
                 trajectory: list | None = None) -> EpisodeRecord:
-    """One episode; the run time is measured around ``policy.predict`` only.
+    """One episode of case (phase, case_id); the run time is measured around ``policy.predict`` only.
 
     :param trajectory: if given, receives one (robot (9,), humans (N, 5)) per step, start included.
     """
-    obs = sim.reset(phase, case_id)
+    return _run_from(sim, policy, sim.reset(phase, case_id), case_id, trajectory)
+
+
+def run_crowd_episode(sim: CrowdSim, policy: Policy, crowd: CrowdSpec, index: int,
+                      trajectory: list | None = None) -> EpisodeRecord:
+    """One episode from a given starting crowd (a crowd file's entry ``index``, its record's case id)."""
+    obs = sim.reset_to(crowd.humans, crowd.seed, crowd.robot_start, crowd.robot_goal)
+    return _run_from(sim, policy, obs, index, trajectory)
+
+
+def _run_from(sim: CrowdSim, policy: Policy, obs, case_id: int, trajectory: list | None) -> EpisodeRecord:
     policy.reset()
     rewards, min_seps, decision_ms = [], [], []
     discomfort_steps = 0
@@ -42,26 +53,38 @@ def run_episode(sim: CrowdSim, policy: Policy, phase: str, case_id: int,
                                  min_separations=min_seps, decision_ms=decision_ms)
 
 
-def evaluate(policy: Policy, cfg: SimConfig, first_case: int, cases: int, phase: str = "test",
-             progress: bool = True, on_episode: Callable[[EpisodeRecord], None] | None = None
-             ) -> tuple[dict, list[EpisodeRecord]]:
-    """Run cases ``first_case .. first_case + cases - 1`` of ``phase``; returns (metrics, records)."""
-    if cases < 1 or first_case < 0:
-        raise ValueError("need cases >= 1 and first_case >= 0")
+def evaluate(policy: Policy, cfg: SimConfig, first_case: int = 0, cases: int = 1000, phase: str = "test",
+             progress: bool = True, on_episode: Callable[[EpisodeRecord], None] | None = None,
+             crowds: Sequence[CrowdSpec] | None = None) -> tuple[dict, list[EpisodeRecord]]:
+    """Run cases ``first_case .. first_case + cases - 1`` of ``phase``, or, when ``crowds`` is given,
+    one episode from each of those starting crowds (record ``case_id`` = index in ``crowds``);
+    returns (metrics, records)."""
+    if crowds is not None:
+        if not crowds:
+            raise ValueError("no crowds to run")
+        episodes = [(i, lambda sim, i=i: run_crowd_episode(sim, policy, crowds[i], i)) for i in range(len(crowds))]
+    else:
+        if cases < 1 or first_case < 0:
+            raise ValueError("need cases >= 1 and first_case >= 0")
+        episodes = [(c, lambda sim, c=c: run_episode(sim, policy, phase, c))
+                    for c in range(first_case, first_case + cases)]
     sim = CrowdSim(cfg)
     records: list[EpisodeRecord] = []
-    ids = range(first_case, first_case + cases)
     # One untimed warm-up decision: a policy's first call may build caches (SG-DQN traces its networks).
-    warm = sim.reset(phase, first_case)
+    if crowds is not None:
+        c0 = crowds[0]
+        warm = sim.reset_to(c0.humans, c0.seed, c0.robot_start, c0.robot_goal)
+    else:
+        warm = sim.reset(phase, first_case)
     policy.predict(warm.robot, warm.humans)
     policy.reset()
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(ids, desc=f"{policy.name}/{cfg.scenario}", unit="ep", dynamic_ncols=True)
-    for case_id in ids:
-        rec = run_episode(sim, policy, phase, case_id)
+        bar = tqdm(total=len(episodes), desc=f"{policy.name}/{cfg.scenario}", unit="ep", dynamic_ncols=True)
+    for _, run in episodes:
+        rec = run(sim)
         records.append(rec)
         if on_episode is not None:
             on_episode(rec)
@@ -74,7 +97,6 @@ def evaluate(policy: Policy, cfg: SimConfig, first_case: int, cases: int, phase:
         bar.close()
     metrics = compute_metrics(records, cfg.time_limit, cfg.time_step, v_pref=cfg.robot_v_pref)
     return metrics, records
-
 
 
 def run_batched_episodes(batch_policy: Callable[[np.ndarray, np.ndarray], np.ndarray], cfg: SimConfig,

@@ -71,8 +71,11 @@ def test_evaluate_twice_gives_identical_metrics_except_run_time(two_runs):
     (["evaluate", "--policy", "orca", "--model", "x.pt", "--cases", "1", "--no-progress"], "takes no --model"),
     (["evaluate"], "--policy"),
     (["orca", "--case", "x.json", "--steps", "-2"], "must be >= 0"),
+    (["evaluate", "--policy", "orca", "--sim", "walls=3"], "--sim expects KEY=VALUE"),
+    (["evaluate", "--policy", "orca", "--sim", "regoal_steps=two"], "needs an int"),
+    (["table", "--sim", "timeout_rule=never"], "timeout_rule must be one of"),
 ], ids=["cases-0", "first-case-negative", "cases-not-int", "unknown-policy", "unknown-scenario",
-        "orca-with-model", "missing-policy", "negative-steps"])
+        "orca-with-model", "missing-policy", "negative-steps", "sim-unknown-key", "sim-bad-type", "sim-bad-value"])
 def test_bad_arguments_exit_non_zero_with_a_clear_message(args, message):
     proc = _cli(*args, timeout=120)
     assert proc.returncode != 0
@@ -96,3 +99,15 @@ def test_select_revalidates_the_checkpoints_of_a_run_and_copies_the_winner(tmp_p
     empty = _cli("select", str(tmp_path / "nothing"))
     assert empty.returncode != 0 and "Traceback" not in empty.stderr
     assert "holds no ckpt_<episode>.pt" in empty.stderr
+
+
+def test_sim_overrides_build_the_scenario_config_with_nested_fields():
+    from crowd_sim_node.config import SimConfig
+    from sg_dqn_nav.cli import _sim_config
+
+    cfg = _sim_config("complex", ["timeout_rule=time_limit", "regoal_resets_velocity=false", "reward.goal_radius=0.2",
+                                  "orca.time_horizon=3", "regoal_steps=3"])
+    assert cfg.scenario == "complex" and cfg.human_num == 10
+    assert (cfg.timeout_rule, cfg.regoal_resets_velocity, cfg.regoal_steps) == ("time_limit", False, 3)
+    assert cfg.reward.goal_radius == 0.2 and cfg.orca.time_horizon == 3.0 and cfg.max_steps == 120
+    assert _sim_config("simple", []) == SimConfig.for_scenario("simple")

@@ -12,11 +12,11 @@ SIMPLE = SimConfig.for_scenario("simple")
 COMPLEX = SimConfig.for_scenario("complex")
 
 
-def _park_robot(sim, pos=(20.0, 20.0), goal=(20.0, 40.0), index=0):
-    """Move the robot of a (Batch)CrowdSim out of the crowd's area, where no human can reach it."""
-    b = sim._batch if isinstance(sim, CrowdSim) else sim
-    b.robot_pos[index] = pos
-    b.robot_goal[index] = goal
+def _park_robot(sim: CrowdSim, pos=(20.0, 20.0), goal=(20.0, 40.0)):
+    """Restart the current crowd of ``sim`` (just reset) with the robot out of the crowd's area, where
+    no human can reach it."""
+    obs = sim.observe()
+    sim.reset_to(np.hstack([obs.humans[:, 0:2], sim.human_goals]), robot_start=pos, robot_goal=goal)
 
 
 def _random_actions(rng, n, max_speed=1.3):
@@ -39,43 +39,59 @@ def test_reset_puts_robot_at_start_and_humans_at_the_case_crowd():
     assert sim.time == 0.0 and not sim.done
 
 
-def test_timeout_exactly_at_30s_with_only_shaping_reward():
-    sim = CrowdSim(SIMPLE)
+@pytest.mark.parametrize("rule, steps", [("reference", 117), ("time_limit", 120)])
+def test_timeout_step_with_only_shaping_reward(rule, steps):
+    # reference: the step starting at 29 s (time_limit - 1) times out, i.e. the 117th, ending at 29.25 s.
+    cfg = SimConfig.for_scenario("simple", timeout_rule=rule)
+    sim = CrowdSim(cfg)
     sim.reset("test", 0)
     _park_robot(sim)
-    assert SIMPLE.max_steps == 120
-    for k in range(1, 121):
+    assert cfg.max_steps == steps
+    for k in range(1, steps + 1):
         res = sim.step((0.0, 0.5))  # towards the goal, too slow to reach it (15 m of 20 m)
         # progress 0.1 * 0.125 m every step, the timeout step included, and no terminal term
         assert res.reward == pytest.approx(0.1 * 0.5 * 0.25)
         assert res.time == pytest.approx(0.25 * k)
-        if k < 120:
+        if k < steps:
             assert not res.done and res.outcome == Outcome.RUNNING
-    assert res.done and res.outcome == Outcome.TIMEOUT and res.time == 30.0
+    assert res.done and res.outcome == Outcome.TIMEOUT and res.time == 0.25 * steps
     assert sim.done
 
 
+def test_default_timeout_rule_is_the_reference_one():
+    assert SIMPLE.timeout_rule == "reference" and SIMPLE.max_steps == 117 and COMPLEX.max_steps == 117
+    # The rule for other settings: the first step that starts at >= time_limit - 1 s.
+    assert SimConfig(time_limit=10.0, time_step=0.1).max_steps == 91
+    assert SimConfig(time_limit=29.9).max_steps == 117  # the step starting at 29.0 s (28.75 < 28.9)
+    with pytest.raises(ValueError, match="timeout_rule"):
+        SimConfig(timeout_rule="29s")
+    with pytest.raises(ValueError, match="exceed 1 s"):
+        SimConfig(time_limit=1.0)
+
+
 def test_timeout_wins_over_collision_on_the_last_step():
-    sim = CrowdSim(SIMPLE)
-    sim.reset("test", 0)
-    _park_robot(sim)
-    b = sim._batch
-    b.steps[0] = SIMPLE.max_steps - 1
-    b.human_pos[0, 0] = b.robot_pos[0] + (0.1, 0.0)  # overlapping the robot
-    res = sim.step((0.0, 0.0))
-    assert res.min_separation < 0  # a collision happened ...
+    # One human standing on its goal 0.7 m beside the parked robot; the robot waits, then steps into it
+    # on the timeout step.
+    cfg = SimConfig.for_scenario("simple", circle_humans=1, regoal=False)
+    sim = CrowdSim(cfg)
+    sim.reset_to([[20.7, 20.0, 20.7, 20.0]], robot_start=(20.0, 20.0), robot_goal=(20.0, 40.0))
+    for _ in range(cfg.max_steps - 1):
+        assert not sim.step((0.0, 0.0)).done
+    res = sim.step((1.0, 0.0))
+    assert res.min_separation == pytest.approx(0.45 - 0.6)  # a collision happened ...
     assert res.outcome == Outcome.TIMEOUT  # ... but the timeout has priority (reference code)
-    # The reward is shaping only: no progress (robot stood still) plus this human's discomfort.
-    assert res.reward == pytest.approx(1.25 * (res.min_separation - 0.2))
+    # The reward is shaping only: progress (slightly negative: the robot moved sideways) plus discomfort.
+    progress = 0.1 * (20.0 - math.hypot(0.25, 20.0))
+    assert res.reward == pytest.approx(progress + 1.25 * (res.min_separation - 0.2))
     assert not res.discomfort  # the terminal step is not a discomfort step
 
 
 def test_collision_ends_the_episode_with_minus_2_5():
     sim = CrowdSim(SIMPLE)
-    sim.reset("test", 0)
-    b = sim._batch
-    b.human_pos[0, 0] = b.robot_pos[0] + (0.4, 0.0)
-    b.human_goal[0, 0] = b.robot_pos[0] + (0.4, 0.0)
+    obs = sim.reset("test", 0)
+    crowd = np.hstack([obs.humans[:, 0:2], sim.human_goals])
+    crowd[0] = (0.4, -4.0, 0.4, -4.0)  # human 0 stands 0.4 m beside the robot's start
+    sim.reset_to(crowd)
     res = sim.step((0.0, 0.0))
     assert res.done and res.outcome == Outcome.COLLISION
     assert res.min_separation < 0
@@ -171,12 +187,7 @@ def test_humans_move_with_orca_and_ignore_the_robot():
     # The robot stands in a human's path; the human does not yield (the robot is invisible).
     cfg = SimConfig.for_scenario("simple", circle_humans=1)
     sim = CrowdSim(cfg)
-    sim.reset("test", 0)
-    b = sim._batch
-    b.human_pos[0, 0] = (-3.0, 0.0)
-    b.human_goal[0, 0] = (3.0, 0.0)
-    b.robot_pos[0] = (-1.0, 0.0)
-    b.robot_goal[0] = (-1.0, 8.0)
+    sim.reset_to([[-3.0, 0.0, 3.0, 0.0]], robot_start=(-1.0, 0.0), robot_goal=(-1.0, 8.0))
     for k in range(1, 7):
         res = sim.step((0.0, 0.0))
         np.testing.assert_allclose(res.observation.humans[0, 0:4], (-3.0 + 0.25 * k, 0.0, 1.0, 0.0), atol=1e-6)
@@ -221,7 +232,7 @@ def test_identical_full_length_trajectories_include_identical_re_goals():
     actions = _random_actions(np.random.default_rng(6), 120, max_speed=0.3)
     a = _run(COMPLEX, "test", 2, actions, park=True)
     b = _run(COMPLEX, "test", 2, actions, park=True)
-    assert len(a[0]) == 121 and a[1][-1][1] == Outcome.TIMEOUT
+    assert len(a[0]) == COMPLEX.max_steps + 1 and a[1][-1][1] == Outcome.TIMEOUT
     assert sum(a[2]) > 10  # several humans received new goals
     assert a[2] == b[2]
     for (ra, ha, ga), (rb, hb, gb) in zip(a[0], b[0]):
@@ -344,3 +355,103 @@ def test_batch_without_active_mask_steps_every_unfinished_episode():
     np.testing.assert_array_equal(batch.steps, [2, 1, 2])
     with pytest.raises(ValueError):
         BatchCrowdSim(SIMPLE, 0)
+
+
+# ------------------------------------------------------------------------- episodes from a given crowd
+def test_reset_to_starts_from_the_given_crowd_like_a_case():
+    sim = CrowdSim(SIMPLE)
+    obs = sim.reset("test", 4)
+    crowd = np.hstack([obs.humans[:, 0:2], sim.human_goals])
+    again = sim.reset_to(crowd)
+    np.testing.assert_array_equal(again.robot, obs.robot)
+    np.testing.assert_array_equal(again.humans, obs.humans)
+    np.testing.assert_array_equal(sim.human_goals, crowd[:, 2:4])
+    assert sim.time == 0.0 and not sim.done
+    # The same crowd steps the same way as the case (re-goals aside, which use their own stream).
+    a = CrowdSim(SIMPLE)
+    a.reset("test", 4)
+    for k in range(40):
+        ra, rb = a.step((0.0, 0.6)), sim.step((0.0, 0.6))
+        np.testing.assert_array_equal(ra.observation.humans, rb.observation.humans)
+        assert (ra.reward, ra.outcome) == (rb.reward, rb.outcome)
+        if ra.done:
+            break
+    assert k > 5
+
+
+def test_reset_to_takes_any_crowd_size_and_a_robot_start_and_goal():
+    sim = CrowdSim(SIMPLE)
+    obs = sim.reset_to(np.zeros((0, 4)), robot_start=(1.0, 2.0), robot_goal=(1.0, 3.0))
+    assert obs.humans.shape == (0, 5)
+    np.testing.assert_array_equal(obs.robot[[0, 1, 5, 6]], (1.0, 2.0, 1.0, 3.0))
+    assert sim.step((0.0, 1.0)).outcome == Outcome.RUNNING
+    assert sim.step((0.0, 1.0)).outcome == Outcome.RUNNING
+    assert sim.step((0.0, 1.0)).outcome == Outcome.SUCCESS  # 0.25 m from the goal
+    seven = np.column_stack([np.linspace(-3, 3, 7), np.full(7, 2.0), np.linspace(3, -3, 7), np.full(7, -2.0)])
+    assert sim.reset_to(seven).humans.shape == (7, 5)
+    sim.step((0.0, 0.0))
+    assert sim.reset("test", 0).humans.shape == (5, 5)  # a case again: the scenario's crowd size
+
+
+@pytest.mark.parametrize("humans, message", [
+    (np.zeros((3, 3)), r"shape \(3, 4\)"),
+    ([[0.0, 1.0, "x", 2.0]], "numbers"),
+    ([[0.0, math.nan, 1.0, 1.0]], "NaN or inf"),
+    (None, "must be an"),
+    (np.zeros(4), r"shape \(4, 4\)"),
+])
+def test_reset_to_refuses_bad_crowds_with_a_message(humans, message):
+    sim = CrowdSim(SIMPLE)
+    with pytest.raises(ValueError, match=message):
+        sim.reset_to(humans)
+
+
+def test_reset_to_refuses_a_bad_robot_start_and_bad_goals():
+    sim = CrowdSim(SIMPLE)
+    crowd = [[0.0, 1.0, 0.0, -1.0]]
+    with pytest.raises(ValueError, match="robot_start"):
+        sim.reset_to(crowd, robot_start=(0.0, math.inf))
+    with pytest.raises(ValueError, match="robot_goal"):
+        sim.reset_to(crowd, robot_goal=(1.0, 2.0, 3.0))
+    with pytest.raises(ValueError, match="seed"):
+        sim.reset_to(crowd, seed=-1)
+    with pytest.raises(RuntimeError, match="reset"):
+        sim.set_human_goals([[0.0, 0.0]])  # no episode yet
+    sim.reset_to(crowd)
+    with pytest.raises(ValueError, match=r"goals must have shape \(1, 2\)"):
+        sim.set_human_goals([[0.0, 0.0], [1.0, 1.0]])
+
+
+@pytest.mark.parametrize("resets_velocity", [True, False])
+def test_a_changed_goal_is_a_new_goal_with_the_velocity_reset(resets_velocity):
+    cfg = SimConfig.for_scenario("simple", circle_humans=2, regoal_resets_velocity=resets_velocity)
+    sim = CrowdSim(cfg)
+    sim.reset_to([[-3.0, -3.0, 3.0, -3.0], [-3.0, 3.0, 3.0, 3.0]], robot_start=(20.0, 20.0), robot_goal=(20.0, 40.0))
+    for _ in range(3):
+        res = sim.step((0.0, 0.0))
+    assert (np.hypot(*res.observation.humans[:, 2:4].T) > 0.9).all()  # both walking
+    changed = sim.set_human_goals([[-5.0, -3.0], [3.0, 3.0]])  # human 0 turns round, human 1 keeps its goal
+    np.testing.assert_array_equal(changed, [True, False])
+    obs = sim.observe()
+    np.testing.assert_array_equal(obs.humans[0, 2:4], 0.0 if resets_velocity else res.observation.humans[0, 2:4])
+    np.testing.assert_array_equal(obs.humans[1, 2:4], res.observation.humans[1, 2:4])
+    assert [len(tp) for tp in sim.turning_points] == [2, 1]
+    np.testing.assert_array_equal(sim.turning_points[0][1], obs.humans[0, 0:2])
+    sim.set_human_goals([[-6.0, -3.0], [3.0, 3.0]])  # changed again before moving: the same turn
+    assert [len(tp) for tp in sim.turning_points] == [2, 1]
+    res = sim.step((0.0, 0.0))
+    assert res.observation.humans[0, 2] < 0  # walking to its new goal
+    assert not res.regoaled.any()
+
+
+def test_batch_reset_to_checks_the_crowd_shape():
+    batch = BatchCrowdSim(SIMPLE, 2)
+    with pytest.raises(ValueError, match=r"shape \(2, 5, 4\)"):
+        batch.reset_to(np.zeros((3, 5, 4)))
+    with pytest.raises(ValueError, match=r"humans must have shape \(5, 4\)"):
+        batch.reset_to(np.zeros((2, 4, 4)))
+    with pytest.raises(ValueError, match="2 seeds"):
+        batch.reset_to(np.zeros((2, 5, 4)), seeds=[1])
+    small = BatchCrowdSim(SIMPLE, 2, human_num=3)
+    with pytest.raises(ValueError, match="3 humans per episode"):
+        small.reset("test", [0, 1])

@@ -105,13 +105,11 @@ def _sim_with_human_on_goal(cfg, case_id, human):
     """A CrowdSim whose robot is parked far away (so it cannot collide) and whose human ``human``
     stands on its own goal; returns (sim, old goal)."""
     sim = CrowdSim(cfg)
-    sim.reset("test", case_id)
-    b = sim._batch
-    b.robot_pos[0] = (20.0, 20.0)
-    b.robot_goal[0] = (20.0, 40.0)
-    b.human_pos[0, human] = b.human_goal[0, human]
-    b.human_vel[0, human] = 0.0
-    return sim, b.human_goal[0, human].copy()
+    obs = sim.reset("test", case_id)
+    crowd = np.hstack([obs.humans[:, 0:2], sim.human_goals])
+    crowd[human, 0:2] = crowd[human, 2:4]
+    sim.reset_to(crowd, robot_start=(20.0, 20.0), robot_goal=(20.0, 40.0))
+    return sim, crowd[human, 2:4].copy()
 
 
 def _check_new_goal(sim, human, old_goal):
@@ -120,14 +118,14 @@ def _check_new_goal(sim, human, old_goal):
     assert not np.array_equal(new, old_goal)
     assert 4 - 0.5 * math.sqrt(2) - 1e-9 <= np.hypot(*new) <= 4 + 0.5 * math.sqrt(2) + 1e-9
     assert _chebyshev_distance_to_circle(new) <= 0.5 + 1e-3
-    others = [np.asarray(sim._batch.robot_goal[0])] + [goals[j] for j in range(len(goals)) if j != human]
+    others = [sim.observe().robot[5:7]] + [goals[j] for j in range(len(goals)) if j != human]
     for g in others + [old_goal]:
         assert _dist(new, g) >= MIN_GAP
 
 
 @pytest.mark.parametrize("cfg, case_id, human", [(SIMPLE, 3, 0), (SIMPLE, 11, 2), (COMPLEX, 10, 7)],
                          ids=["simple-h0", "simple-h2", "complex-square-h7"])
-def test_new_goal_after_exactly_two_consecutive_steps_at_the_goal(cfg, case_id, human):
+def test_new_goal_after_exactly_two_steps_at_the_goal(cfg, case_id, human):
     sim, old_goal = _sim_with_human_on_goal(cfg, case_id, human)
     others_before = np.delete(sim.human_goals, human, axis=0)
     sim.step((0.0, 0.0))
@@ -144,20 +142,41 @@ def test_new_goal_after_exactly_two_consecutive_steps_at_the_goal(cfg, case_id, 
     np.testing.assert_array_equal(np.delete(sim.human_goals, human, axis=0), others_before)
 
 
-def test_re_goal_needs_consecutive_steps_at_the_goal():
-    sim, old_goal = _sim_with_human_on_goal(SIMPLE, 3, 0)
+@pytest.mark.parametrize("counting, new_goal_on", [("since_regoal", 3), ("consecutive", 4)])
+def test_steps_at_the_goal_count_since_the_last_goal_or_consecutively(counting, new_goal_on):
+    # At the goal, away, at the goal, at the goal: the reference (since_regoal) counts the 1st and the
+    # 3rd step and gives the new goal on the 3rd; 'consecutive' restarts the count away, new goal on the 4th.
+    # Leaving the goal without a new goal only happens when other humans push; it is staged here by
+    # moving the human in the simulator's state (white box), since the rule is what is under test.
+    cfg = SimConfig.for_scenario("simple", regoal_count=counting)
+    sim, old_goal = _sim_with_human_on_goal(cfg, 3, 0)
     b = sim._batch
-    sim.step((0.0, 0.0))                   # 1 step at the goal
-    b.human_pos[0, 0] = old_goal + (2.0, 0.0)
-    b.human_vel[0, 0] = 0.0
-    sim.step((0.0, 0.0))                   # away: the count restarts
-    assert np.array_equal(sim.human_goals[0], old_goal)
-    b.human_pos[0, 0] = old_goal
-    b.human_vel[0, 0] = 0.0
-    sim.step((0.0, 0.0))                   # 1 step at the goal again: not yet
-    assert np.array_equal(sim.human_goals[0], old_goal)
-    sim.step((0.0, 0.0))                   # 2nd consecutive step: new goal
-    _check_new_goal(sim, 0, old_goal)
+    for step, place in enumerate((old_goal, old_goal + (2.0, 0.0), old_goal, old_goal), start=1):
+        b.human_pos[0, 0] = place
+        b.human_vel[0, 0] = 0.0
+        res = sim.step((0.0, 0.0))
+        assert bool(res.regoaled[0]) == (step == new_goal_on), step
+        if step == new_goal_on:
+            _check_new_goal(sim, 0, old_goal)
+            return
+        assert np.array_equal(sim.human_goals[0], old_goal), step
+    raise AssertionError("no new goal")
+
+
+def test_a_new_goal_sets_the_human_velocity_to_zero():
+    # Reference: human.set(px, py, gx, gy, 0, 0, 0); the next ORCA step starts from rest.
+    for resets in (True, False):
+        cfg = SimConfig.for_scenario("simple", regoal_resets_velocity=resets)
+        sim = CrowdSim(cfg)
+        obs = sim.reset("test", 3)
+        crowd = np.hstack([obs.humans[:, 0:2], sim.human_goals])
+        crowd[0, 0:2] = crowd[0, 2:4] + (0.1, 0.0)  # near its goal: a small velocity towards it
+        sim.reset_to(crowd, robot_start=(20.0, 20.0), robot_goal=(20.0, 40.0))
+        sim.step((0.0, 0.0))
+        res = sim.step((0.0, 0.0))
+        assert res.regoaled[0]
+        speed = np.hypot(*res.observation.humans[0, 2:4])
+        assert (speed == 0.0) == resets, (resets, speed)
 
 
 def test_re_goal_can_be_switched_off():
@@ -170,9 +189,8 @@ def test_re_goal_can_be_switched_off():
 
 def test_humans_keep_walking_with_new_goals_in_a_long_episode():
     sim = CrowdSim(SIMPLE)
-    sim.reset("test", 0)
-    sim._batch.robot_pos[0] = (20.0, 20.0)
-    sim._batch.robot_goal[0] = (20.0, 40.0)
+    obs = sim.reset("test", 0)
+    sim.reset_to(np.hstack([obs.humans[:, 0:2], sim.human_goals]), robot_start=(20.0, 20.0), robot_goal=(20.0, 40.0))
     initial_goals = sim.human_goals
     while not sim.done:
         sim.step((0.0, 0.0))
