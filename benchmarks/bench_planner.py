@@ -26,16 +26,16 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
+from crowd_sim_node.reference_data import require_reference_dir  # noqa: E402
 from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel  # noqa: E402
 from sg_dqn_nav.sgdqn import Checkpoint, SGDQNPolicy, load_checkpoint  # noqa: E402
 
 
 def shared_dir() -> Path:
-    env = os.environ.get("SG_DQN_NAV_SHARED")
-    for cand in ([Path(env)] if env else []) + [REPO.parent / "shared", REPO / "shared"]:
-        if (cand / "reference" / "decision_states").is_dir():
-            return cand
-    raise SystemExit("shared/reference/decision_states not found (set SG_DQN_NAV_SHARED)")
+    try:
+        return require_reference_dir("decision_states").parents[1]
+    except FileNotFoundError as exc:
+        raise SystemExit(str(exc)) from None
 
 
 def load_states(n_humans: int) -> tuple[np.ndarray, np.ndarray]:

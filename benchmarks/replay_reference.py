@@ -18,8 +18,8 @@ import numpy as np
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim, Outcome
+from crowd_sim_node.reference_data import reference_dir
 
-FIXTURE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ref_episodes"
 VARIANTS = {
     "default (reference rules)": {},
     "velocity kept at a new goal": {"regoal_resets_velocity": False},
@@ -55,8 +55,11 @@ def replay(cfg: SimConfig, ep: dict) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--fixture", type=Path, default=FIXTURE, help="the ref_episodes folder")
+    parser.add_argument("--fixture", type=Path, default=reference_dir("ref_episodes"),
+                        help="the ref_episodes folder (default: shared/reference/ref_episodes)")
     args = parser.parse_args()
+    if args.fixture is None:
+        parser.error("shared/reference/ref_episodes not found: pass --fixture or set SG_DQN_NAV_SHARED")
     print("| scenario | simulator | max position diff (m) | max reward diff | steps with another event | "
           "episodes ending differently |")
     print("|---|---|---|---|---|---|")

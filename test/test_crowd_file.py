@@ -10,11 +10,11 @@ import pytest
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.crowd_file import load_crowd_file, parse_crowds
 from crowd_sim_node.env import CrowdSim
+from crowd_sim_node.reference_data import require_reference_dir
 from sg_dqn_nav.evaluate import evaluate, run_crowd_episode, run_episode
 from sg_dqn_nav.orca_policy import OrcaPolicy
 
 REPO = Path(__file__).resolve().parents[1]
-REF_EPISODES = REPO.parent / "shared" / "reference" / "ref_episodes" / "simple_cases000-049.json"
 SIMPLE = SimConfig.for_scenario("simple")
 
 
@@ -38,7 +38,7 @@ def test_the_layouts_parse_to_the_same_crowd(tmp_path):
     assert a[0].seed == b[0].seed == 5 and c[0].seed == 0
     assert a[0].robot_start == (0.0, -4.0) and b[0].robot_start is None
     assert len(d) == 2 and d[1].humans.shape == (0, 4) and d[1].seed == 1
-    ref = load_crowd_file(REF_EPISODES)
+    ref = load_crowd_file(require_reference_dir("ref_episodes") / "simple_cases000-049.json")
     assert len(ref) == 50 and ref[0].humans.shape == (5, 4)
 
 

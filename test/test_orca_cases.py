@@ -1,6 +1,5 @@
 """The crowd model against the RVO2 reference trajectories (shared/reference/orca_cases, 'centralized')."""
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -11,23 +10,13 @@ import pytest
 from crowd_sim_node.orca import CentralizedOrca, preferred_velocity
 from crowd_sim_node.config import OrcaConfig
 from crowd_sim_node.orca_cases import load_case, replay_case
+from crowd_sim_node.reference_data import reference_dir, require_reference_dir
 
 REPO = Path(__file__).resolve().parents[1]
 
 
-def _shared_dir() -> Path | None:
-    """SG_DQN_NAV_SHARED if set, else shared/ beside the repo folder (CI), else inside it."""
-    env = os.environ.get("SG_DQN_NAV_SHARED")
-    candidates = [Path(env)] if env else []
-    candidates += [REPO.parent / "shared", REPO / "shared"]
-    for c in candidates:
-        if (c / "reference" / "orca_cases").is_dir():
-            return c
-    return None
-
-
-SHARED = _shared_dir()
-CASES = sorted((SHARED / "reference" / "orca_cases").glob("*.json")) if SHARED else []
+CASES_DIR = reference_dir("orca_cases")
+CASES = sorted(CASES_DIR.glob("*.json")) if CASES_DIR else []
 
 
 def _max_dev(positions, reference):
@@ -37,8 +26,7 @@ def _max_dev(positions, reference):
 
 
 def test_reference_cases_are_present():
-    assert SHARED is not None, ("shared/reference/orca_cases not found: set SG_DQN_NAV_SHARED or put shared/ "
-                                f"beside the repo ({REPO.parent / 'shared'})")
+    require_reference_dir("orca_cases")  # a clear message when shared/ is missing
     assert len(CASES) >= 9, [c.name for c in CASES]
 
 

@@ -10,15 +10,14 @@ at every step and the same outcome.
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import BatchCrowdSim, CrowdSim, Outcome
+from crowd_sim_node.reference_data import require_reference_dir
 
-FIXTURE = Path(__file__).resolve().parents[2] / "shared" / "reference" / "ref_episodes"
 POS_TOL = 1e-6   # m (fixture README)
 REWARD_TOL = 1e-9
 OUTCOME_OF_EVENT = {"ReachGoal": Outcome.SUCCESS, "Collision": Outcome.COLLISION, "Timeout": Outcome.TIMEOUT}
@@ -26,9 +25,7 @@ EVENT_OF_OUTCOME = {"success": "ReachGoal", "collision": "Collision", "timeout":
 
 
 def _load(scenario: str) -> dict:
-    path = FIXTURE / f"{scenario}_cases000-049.json"
-    if not path.exists():
-        pytest.fail(f"reference episodes missing: {path} (the shared/ folder beside the checkout)")
+    path = require_reference_dir("ref_episodes") / f"{scenario}_cases000-049.json"
     data = json.loads(path.read_text())
     assert data["scenario"] == scenario and len(data["episodes"]) == 50
     return data
