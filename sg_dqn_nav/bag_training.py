@@ -102,11 +102,14 @@ def transitions_from_bags(folder: str | Path, sim_cfg: SimConfig) -> Transitions
 
 
 def prefill_from_bags(folder: str | Path, sim_cfg: SimConfig, terminal_transitions: bool):
-    """A ``prefill(memory)`` callable for :func:`sg_dqn_nav.train.train`."""
+    """A ``prefill(memory)`` callable for :func:`sg_dqn_nav.train.train_seeds`: every seed's replay memory
+    receives the same recorded transitions."""
     def prefill(memory) -> None:
         tr = transitions_from_bags(folder, sim_cfg)
         keep = np.ones(len(tr), bool) if terminal_transitions else ~tr.terminal_step
-        memory.add(tr.robot[keep], tr.humans[keep], tr.action[keep], tr.reward[keep], tr.next_robot[keep],
-                   tr.next_humans[keep], tr.done[keep])
-        print(f"replay memory prefilled with {int(keep.sum())} transitions from {folder}", flush=True)
+        for s in range(memory.seeds):
+            memory.add(tr.robot[keep], tr.humans[keep], tr.action[keep], tr.reward[keep], tr.next_robot[keep],
+                       tr.next_humans[keep], tr.done[keep], seed=s)
+        print(f"replay memory prefilled with {int(keep.sum())} transitions from {folder}"
+              f"{f' (each of {memory.seeds} seeds)' if memory.seeds > 1 else ''}", flush=True)
     return prefill

@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+from .names import LEARNED_POLICIES
+
 
 def _cmd_orca(args: argparse.Namespace) -> int:
     from crowd_sim_node.orca_cases import load_case, replay_case
@@ -81,7 +83,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     cfg = _sim_config(args.scenario, args.sim)
     rows = []
     for name in args.policies.split(","):
-        model = args.model if name in ("sg_dqn", "dueling_dqn") else None
+        model = args.model if name in LEARNED_POLICIES else None
         metrics, records = evaluate(make_policy(name, cfg, model), cfg, first_case=args.first_case, cases=args.cases,
                                     progress=not args.no_progress)
         rows.append((name, metrics))
@@ -109,8 +111,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
     if args.threads is not None:
         overrides["threads"] = args.threads
     overrides.update(_parse_overrides(args.set))
+    if args.seed is not None and args.seeds is not None:
+        raise ValueError("give --seed N (one seed into OUT) or --seeds N [N ...] (OUT/seed_<N>/ each), not both")
     main_train(args.policy, args.scenario, args.seed, args.out, args.episodes, args.resume, overrides,
-               progress=not args.no_progress, from_bags=args.from_bags)
+               progress=not args.no_progress, from_bags=args.from_bags, seeds=args.seeds)
     return 0
 
 
@@ -127,7 +131,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
     winner, candidates = select_checkpoint(args.run, val_cases=args.val_cases, top=args.top,
                                            min_episode=args.min_episode)
     print(f"{args.run}: the top {len(candidates)} checkpoints by their 100-case validation, "
-          f"re-validated on validation cases 0..{args.val_cases - 1} (sg_dqn, d = 1, k = 10)")
+          f"re-validated on validation cases 0..{args.val_cases - 1} (the planner of the policy each was trained as: sg_dqn d = 1, k = 10; dueling_dqn d = 0)")
     print(format_table([(f"episode {c.episode} (val100 {c.val100.get('success', float('nan')):.2f})", c.val)
                         for c in candidates]))
     print(f"selected: {winner.path} (episode {winner.episode})")
@@ -275,15 +279,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=_cmd_table)
 
-    p = sub.add_parser("train", help="train SG-DQN (Algorithm 1 with the jointly trained environment model)")
-    p.add_argument("--policy", default="sg_dqn", help="sg_dqn (the only trainable policy; dueling_dqn = depth 0)")
+    p = sub.add_parser("train", help="train a learned policy (Algorithm 1), one seed or several at once")
+    p.add_argument("--policy", default="sg_dqn", choices=LEARNED_POLICIES,
+                   help="sg_dqn (planner + jointly trained environment model) or dueling_dqn (trained at "
+                        "planning depth 0); default sg_dqn")
     p.add_argument("--scenario", choices=("simple", "complex"), default="simple", help="training scenario")
-    p.add_argument("--seed", type=_non_negative_int, default=7, help="network/replay/exploration seed (default 7)")
+    p.add_argument("--seed", type=_non_negative_int, default=None,
+                   help="one network/replay/exploration seed, results in OUT (default 7)")
+    p.add_argument("--seeds", type=_non_negative_int, nargs="+", default=None, metavar="N",
+                   help="several seeds trained at once in one process (e.g. the paper's 7 17 27 37 47 57), "
+                        "each into OUT/seed_<N>/")
     p.add_argument("--out", required=True, help="output folder: best.pt, last.pt, train_state.pt, logs, curves")
     p.add_argument("--episodes", type=_positive_int, default=None, help="training episodes (default 10000)")
-    p.add_argument("--resume", action="store_true", help="continue exactly from OUT/train_state.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue exactly from OUT/train_state.pt (with --seeds: every OUT/seed_<N>/train_state.pt)")
     p.add_argument("--parallel-envs", type=_positive_int, default=None,
-                   help="episodes collected at once (default 4; 1 = the paper's sequential loop)")
+                   help="episodes per seed collected in one round (default 4; 1 = the paper's sequential loop)")
     p.add_argument("--threads", type=_positive_int, default=None, help="torch intra-op threads (default 1)")
     p.add_argument("--from-bags", default=None, metavar="DIR",
                    help="prefill the replay memory (Q and environment model) with the episodes recorded in DIR")

@@ -3,6 +3,12 @@
 All inputs are in the goal-aligned robot-centric frame (:func:`crowd_sim_node.frames.to_goal_frame`),
 batched with padding: robot (B, 9), humans (B, N, 5), mask (B, N) bool (True = a real human).
 N may be 0. Padded humans change nothing: they are masked out of every attention softmax.
+
+Seed stacks: built with ``seeds=S`` (or :func:`stack_seeds` from S trained networks), every module holds S
+independent parameter sets stacked along a leading dimension (a Linear's weight is (S, out, in)) and takes
+inputs with a leading seed dimension, robot (S, B, 9), humans (S, B, N, 5), mask (S, B, N): one batched
+operator computes all S networks (training several seeds at once). Seed s of a stack is exactly the plain
+network whose parameters are the s-th slices (:func:`unstack_seed`).
 """
 from __future__ import annotations
 
@@ -50,10 +56,55 @@ class ModelConfig:
         return asdict(self)
 
 
-def _mlp(sizes: list[int], last_relu: bool) -> nn.Sequential:
+def seed_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
+    """``F.linear`` for a plain weight (out, in); for a seed stack (S, out, in) with x (S, ..., in), one
+    batched matrix product that applies seed s's weight to x[s]."""
+    if weight.dim() == 2:
+        return F.linear(x, weight, bias)
+    S, out_features = weight.shape[0], weight.shape[1]
+    flat = x.reshape(S, -1, x.shape[-1])
+    if out_features == 1:
+        # A matrix-vector product: BLAS picks another kernel for one seed than for several, which would
+        # make a seed's numbers depend on how many seeds share the stack; a multiply-and-sum does not.
+        y = (flat * weight).sum(-1, keepdim=True)
+        return (y if bias is None else y + bias[:, None, :]).reshape(*x.shape[:-1], 1)
+    if S == 1:
+        # One seed: the same numbers as the batched product (checked), at the cost of a plain one.
+        b = None if bias is None else bias.view(out_features)
+        return F.linear(x, weight.view(out_features, -1), b)
+    if bias is None:
+        y = torch.bmm(flat, weight.transpose(1, 2))
+    else:
+        y = torch.baddbmm(bias[:, None, :], flat, weight.transpose(1, 2))
+    return y.reshape(*x.shape[:-1], out_features)
+
+
+def _matvec(matrix: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
+    """matrix @ vector, (out, in) @ (in,); seed stacks (S, out, in) @ (S, in) -> (S, out)."""
+    if matrix.dim() == 2:
+        return matrix @ vector
+    return (matrix @ vector[..., None]).squeeze(-1)
+
+
+class Linear(nn.Linear):
+    """``nn.Linear`` (same parameter names and initialisation), or with ``seeds=S`` a stack of S of them."""
+
+    def __init__(self, in_features: int, out_features: int, bias: bool = True, seeds: int | None = None) -> None:
+        super().__init__(in_features, out_features, bias)
+        if seeds is not None:
+            # Stacks are filled by stack_seeds (per-seed initialisation); this shape is what matters here.
+            self.weight = nn.Parameter(self.weight.detach().expand(seeds, -1, -1).clone())
+            if bias:
+                self.bias = nn.Parameter(self.bias.detach().expand(seeds, -1).clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return seed_linear(x, self.weight, self.bias)
+
+
+def _mlp(sizes: list[int], last_relu: bool, seeds: int | None = None) -> nn.Sequential:
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers.append(nn.Linear(a, b))
+        layers.append(Linear(a, b, seeds=seeds))
         if i < len(sizes) - 2 or last_relu:
             layers.append(nn.ReLU())
     return nn.Sequential(*layers)
@@ -62,35 +113,35 @@ def _mlp(sizes: list[int], last_relu: bool) -> nn.Sequential:
 class GraphAttentionLayer(nn.Module):
     """e_ij = LeakyReLU_0.2(a(q_i || k_j)), alpha = softmax_j over the neighbourhood, h' = ReLU(sum_j alpha_ij h_j)."""
 
-    def __init__(self, embed: int, query_key: int, hidden: int) -> None:
+    def __init__(self, embed: int, query_key: int, hidden: int, seeds: int | None = None) -> None:
         super().__init__()
-        self.query = nn.Linear(embed, query_key)
-        self.key = nn.Linear(embed, query_key)
+        self.query = Linear(embed, query_key, seeds=seeds)
+        self.key = Linear(embed, query_key, seeds=seeds)
         # The attention FCN's first layer acts on [q_i || k_j]; split into its q and k halves so that the
         # (M x M) pair tensor is formed by broadcasting instead of concatenation (same function, cheaper).
         # hidden == 0: a single linear layer (the original GAT's a^T [q_i || k_j]).
         self.hidden = hidden
-        self.att_q = nn.Linear(query_key, hidden or 1)
-        self.att_k = nn.Linear(query_key, hidden or 1, bias=False)
-        self.att_out = nn.Linear(hidden, 1) if hidden else None
+        self.att_q = Linear(query_key, hidden or 1, seeds=seeds)
+        self.att_k = Linear(query_key, hidden or 1, bias=False, seeds=seeds)
+        self.att_out = Linear(hidden, 1, seeds=seeds) if hidden else None
 
     def forward(self, h: torch.Tensor, adjacency: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:param h: (B, M, E). :param adjacency: (B, M, M) bool, row i = who node i attends to.
-        :return: (new h (B, M, E), attention (B, M, M))."""
+        :return: (new h (B, M, E), attention (B, M, M)). (Seed stacks: a leading S on all three.)"""
         if self.att_out is None:
             # a^T [W_q h_i + b_q || W_k h_j] folded into two 1-row maps: the same function and the same
             # gradients as applying the layers one after the other, without the (B, M, 32) intermediates.
             w_q = self.att_q.weight @ self.query.weight  # (1, E)
-            b_q = self.att_q.weight @ self.query.bias + self.att_q.bias  # (1,)
+            b_q = _matvec(self.att_q.weight, self.query.bias) + self.att_q.bias  # (1,)
             w_k = self.att_k.weight @ self.key.weight
-            b_k = self.att_k.weight @ self.key.bias
-            q = F.linear(h, w_q, b_q)  # (B, M, 1)
-            k = F.linear(h, w_k, b_k)
-            logits = F.leaky_relu(q + k.transpose(1, 2), 0.2)  # (B, M, 1) + (B, 1, M)
+            b_k = _matvec(self.att_k.weight, self.key.bias)
+            q = seed_linear(h, w_q, b_q)  # (B, M, 1)
+            k = seed_linear(h, w_k, b_k)
+            logits = F.leaky_relu(q + k.transpose(-1, -2), 0.2)  # (B, M, 1) + (B, 1, M)
         else:
             q = self.att_q(self.query(h))  # (B, M, H)
             k = self.att_k(self.key(h))
-            pair = F.relu(q[:, :, None, :] + k[:, None, :, :])  # (B, M, M, H)
+            pair = F.relu(q[..., :, None, :] + k[..., None, :, :])  # (B, M, M, H)
             logits = F.leaky_relu(self.att_out(pair).squeeze(-1), 0.2)
         logits = logits.masked_fill(~adjacency, _NEG)
         # Softmax over neighbours written out: torch.softmax over a last dim of 6-11 is 3-4x slower on CPU.
@@ -107,37 +158,37 @@ def _full_adjacency(n: int) -> torch.Tensor:
 
 
 def adjacency_matrix(mask: torch.Tensor) -> torch.Tensor:
-    """(B, N) human mask -> (B, 1+N, 1+N) adjacency: the robot (node 0) attends to itself and every
+    """(..., N) human mask -> (..., 1+N, 1+N) adjacency: the robot (node 0) attends to itself and every
     human; humans attend to every human (themselves included) but not to the invisible robot;
     nobody attends to padding. A padded row attends only to itself, which keeps its softmax finite."""
-    B, N = mask.shape
+    *lead, N = mask.shape
     if bool(mask.all()):
-        return _full_adjacency(N).expand(B, N + 1, N + 1)
-    valid = torch.cat([torch.ones(B, 1, dtype=torch.bool, device=mask.device), mask], dim=1)
-    adj = valid[:, None, :] & valid[:, :, None]
-    adj[:, 1:, 0] = False
-    eye = torch.eye(N + 1, dtype=torch.bool, device=mask.device)[None]
+        return _full_adjacency(N)[0].expand(*lead, N + 1, N + 1)
+    valid = torch.cat([torch.ones(*lead, 1, dtype=torch.bool, device=mask.device), mask], dim=-1)
+    adj = valid[..., None, :] & valid[..., :, None]
+    adj[..., 1:, 0] = False
+    eye = torch.eye(N + 1, dtype=torch.bool, device=mask.device)
     return adj | eye
 
 
 class GraphEncoder(nn.Module):
     """Psi_r / Psi_p encoders and a stack of graph attention layers; returns H = h0 + h1 + h2."""
 
-    def __init__(self, cfg: ModelConfig) -> None:
+    def __init__(self, cfg: ModelConfig, seeds: int | None = None) -> None:
         super().__init__()
         self.use_heading = cfg.use_heading
-        self.robot_encoder = _mlp([ROBOT_DIM, cfg.robot_hidden, cfg.embed], last_relu=True)
-        self.human_encoder = _mlp([HUMAN_DIM, cfg.human_hidden, cfg.embed], last_relu=True)
+        self.robot_encoder = _mlp([ROBOT_DIM, cfg.robot_hidden, cfg.embed], last_relu=True, seeds=seeds)
+        self.human_encoder = _mlp([HUMAN_DIM, cfg.human_hidden, cfg.embed], last_relu=True, seeds=seeds)
         self.layers = nn.ModuleList(
-            GraphAttentionLayer(cfg.embed, cfg.query_key, cfg.attention_hidden) for _ in range(cfg.gat_layers)
+            GraphAttentionLayer(cfg.embed, cfg.query_key, cfg.attention_hidden, seeds) for _ in range(cfg.gat_layers)
         )
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
                 ) -> tuple[torch.Tensor, list[torch.Tensor]]:
         """:return: (H (B, 1+N, E), [attention (B, 1+N, 1+N) per layer])."""
         if not self.use_heading:
-            robot = torch.cat([robot[:, :8], torch.zeros_like(robot[:, 8:])], dim=1)
-        h = torch.cat([self.robot_encoder(robot)[:, None, :], self.human_encoder(humans)], dim=1)
+            robot = torch.cat([robot[..., :8], torch.zeros_like(robot[..., 8:])], dim=-1)
+        h = torch.cat([self.robot_encoder(robot)[..., None, :], self.human_encoder(humans)], dim=-2)
         adjacency = adjacency_matrix(mask)
         total, attentions = h, []
         for layer in self.layers:
@@ -150,23 +201,24 @@ class GraphEncoder(nn.Module):
 class DuelingQNetwork(nn.Module):
     """Q(s, .) for the 81 actions: graph encoder, robot row, dueling head (per-sample mean-centred)."""
 
-    def __init__(self, cfg: ModelConfig | None = None) -> None:
+    def __init__(self, cfg: ModelConfig | None = None, seeds: int | None = None) -> None:
         super().__init__()
         self.cfg = cfg = cfg or ModelConfig()
+        self.seeds = seeds
         d = cfg.dueling_hidden
-        self.encoder = GraphEncoder(cfg)
-        self.trunk = _mlp([cfg.embed, d, d], last_relu=True)
-        self.value = _mlp([d, d, 1], last_relu=False)
-        self.advantage = _mlp([d, d, cfg.n_actions], last_relu=False)
+        self.encoder = GraphEncoder(cfg, seeds)
+        self.trunk = _mlp([cfg.embed, d, d], last_relu=True, seeds=seeds)
+        self.value = _mlp([d, d, 1], last_relu=False, seeds=seeds)
+        self.advantage = _mlp([d, d, cfg.n_actions], last_relu=False, seeds=seeds)
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
                 return_attention: bool = False):
         """:param robot: (B, 9) goal frame. :param humans: (B, N, 5). :param mask: (B, N) bool.
         :return: Q (B, 81) [, attention weights per layer (B, 1+N, 1+N)]."""
         H, attentions = self.encoder(robot, humans, mask)
-        z = self.trunk(H[:, 0])
+        z = self.trunk(H[..., 0, :])
         adv = self.advantage(z)
-        q = self.value(z) + adv - adv.mean(dim=1, keepdim=True)
+        q = self.value(z) + adv - adv.mean(dim=-1, keepdim=True)
         return (q, attentions) if return_attention else q
 
 
@@ -180,13 +232,31 @@ class EnvironmentModel(nn.Module):
     The robot is invisible to the humans, so the prediction does not depend on the robot's action.
     """
 
-    def __init__(self, cfg: ModelConfig | None = None) -> None:
+    def __init__(self, cfg: ModelConfig | None = None, seeds: int | None = None) -> None:
         super().__init__()
         self.cfg = cfg = cfg or ModelConfig()
-        self.encoder = GraphEncoder(cfg)
-        self.head = _mlp([cfg.embed, cfg.predictor_hidden, HUMAN_DIM], last_relu=False)
+        self.seeds = seeds
+        self.encoder = GraphEncoder(cfg, seeds)
+        self.head = _mlp([cfg.embed, cfg.predictor_hidden, HUMAN_DIM], last_relu=False, seeds=seeds)
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """:return: (B, N, 5) predicted next human states, goal frame of the current step."""
         H, _ = self.encoder(robot, humans, mask)
-        return humans + self.head(H[:, 1:])
+        return humans + self.head(H[..., 1:, :])
+
+
+def stack_seeds(networks: list[nn.Module]) -> nn.Module:
+    """One seed stack holding these S networks (same class and config), parameters copied, seed s =
+    ``networks[s]``."""
+    first = networks[0]
+    if any(type(n) is not type(first) or n.cfg != first.cfg for n in networks):
+        raise ValueError("stack_seeds needs networks of one class and one ModelConfig")
+    stacked = type(first)(first.cfg, seeds=len(networks))
+    states = [n.state_dict() for n in networks]
+    stacked.load_state_dict({k: torch.stack([st[k] for st in states]) for k in states[0]})
+    return stacked
+
+
+def unstack_seed(stacked: nn.Module, seed_index: int) -> dict[str, torch.Tensor]:
+    """The state dict of seed ``seed_index`` of a stack: loads into the plain network of the same class."""
+    return {k: v[seed_index].detach().clone() for k, v in stacked.state_dict().items()}

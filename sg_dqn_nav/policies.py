@@ -5,10 +5,9 @@ from pathlib import Path
 
 from crowd_sim_node.config import SimConfig
 
+from .names import LEARNED_POLICIES, POLICY_NAMES
 from .orca_policy import OrcaPolicy
 from .policy import Policy
-
-POLICY_NAMES = ("sg_dqn", "dueling_dqn", "orca")
 
 
 def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
@@ -23,7 +22,7 @@ def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
         if model:
             raise ValueError("policy 'orca' takes no --model")
         return OrcaPolicy(time_step=cfg.time_step, orca=cfg.orca)
-    if name in ("sg_dqn", "dueling_dqn"):
+    if name in LEARNED_POLICIES:
         from .sgdqn import SGDQNPolicy, shipped_model
 
         depth = 0 if name == "dueling_dqn" else (1 if planning_depth is None else planning_depth)

@@ -17,7 +17,7 @@ import torch
 from crowd_sim_node.metrics import compute_metrics
 
 from .evaluate import run_batched_episodes
-from .sgdqn import SGDQNPolicy, load_checkpoint
+from .sgdqn import SGDQNPolicy, load_checkpoint, trained_policy
 from .train import make_batch_policy
 
 _CKPT = re.compile(r"ckpt_(\d+)\.pt$")
@@ -33,10 +33,14 @@ class Candidate:
     """The metrics on ``val_cases`` validation cases (filled for the re-validated candidates)."""
 
 
-def validate_checkpoint(path: str | Path, val_cases: int, depth: int = 1, width: int = 10,
+def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = None, width: int = 10,
                         batch: int = 100) -> dict:
-    """The paper's metrics of a checkpoint (SG-DQN, depth d, width k) on validation cases 0..val_cases-1."""
-    shipped = SGDQNPolicy(load_checkpoint(path), depth=depth, width=width)  # the planner `evaluate` uses
+    """The paper's metrics of a checkpoint on validation cases 0..val_cases-1, with the planner `evaluate`
+    uses: depth ``depth`` (default: 1 for an sg_dqn checkpoint, 0 for a dueling_dqn one), width k."""
+    checkpoint = load_checkpoint(path)
+    if depth is None:
+        depth = 0 if trained_policy(checkpoint) == "dueling_dqn" else 1
+    shipped = SGDQNPolicy(checkpoint, depth=depth, width=width)
     sim = shipped.checkpoint.sim_config
     policy = make_batch_policy(shipped.planner, shipped.actions_goal_frame)
     records = []

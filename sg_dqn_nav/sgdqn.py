@@ -114,6 +114,12 @@ def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Che
     return Checkpoint(q_net, env_model, sim_cfg, model_cfg, meta)
 
 
+def trained_policy(checkpoint: Checkpoint) -> str:
+    """The policy a checkpoint was trained as ('sg_dqn' for checkpoints older than the field)."""
+    meta = getattr(checkpoint, "meta", None) or {}
+    return meta.get("train_info", {}).get("policy", "sg_dqn")
+
+
 class _WorldFramePlan(torch.nn.Module):
     """World-frame state (1, 9), (1, N, 5) -> chosen action index (1,): the goal-frame transform and the
     whole planner as one module, so that one TorchScript trace of it runs a decision in a single call."""
@@ -162,6 +168,10 @@ class SGDQNPolicy:
     """
 
     def __init__(self, checkpoint: Checkpoint, depth: int = 1, width: int = 10, name: str | None = None) -> None:
+        trained_as = trained_policy(checkpoint)
+        if depth > 0 and trained_as == "dueling_dqn":
+            raise ValueError("this checkpoint was trained as dueling_dqn (planning depth 0, no environment model): "
+                             "use --policy dueling_dqn, or an sg_dqn checkpoint for planning")
         self.checkpoint = checkpoint
         sim = checkpoint.sim_config
         self.actions_goal_frame = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)

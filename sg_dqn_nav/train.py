@@ -1,15 +1,20 @@
-"""SG-DQN training: the paper's Algorithm 1 (deep Q-learning) with the environment model trained jointly.
+"""Training of every learned policy: the paper's Algorithm 1 (deep Q-learning), S seeds at once.
 
-Reads top to bottom like the algorithm: seed, simulator, Q network + target + environment model,
-replay memory, epsilon-greedy rollouts with the online planner choosing the greedy actions, one
-Double-DQN update of Q and one update of the environment model per minibatch, evaluation on the
-validation cases and the target copy every C = 500 episodes, checkpoints.
+Reads top to bottom like the algorithm: seeds, simulator, the learner (``sg_dqn_nav.learners``: Q + target
++ environment model for SG-DQN, Q + target for the dueling DQN), one replay memory per seed, epsilon-greedy
+rollouts with the learner's greedy choice (SG-DQN: the online planner), minibatch updates, the target copy
+every C = 500 episodes, validation and checkpoints every 500 episodes.
 
-Throughput (documented in docs/design.md): ``parallel_envs`` episodes are collected at once with the
-batched simulator and one batched planner call per step; every finished episode is followed by
-``updates_per_episode`` (50) minibatch updates, the paper's ratio of gradient steps to experience.
-Collection drains at every validation point and target copy (500 episodes), so validation, the target copy and the checkpoint
-happen at exact episode counts and a resumed run continues exactly.
+Seeds: ``train_seeds(cfg, seeds=[7, 17, ...])`` trains independent learners in one process, their parameters
+stacked along a seed dimension, so that every forward, backward and optimizer step serves all seeds in one
+batched call (per-operator overhead, not arithmetic, dominates at batch 100 on a CPU). Each seed has its own
+initialisation, replay memory, sampling and exploration streams, target copies, validation, best checkpoint
+and output folder, and trains exactly as it would alone (``train(cfg)`` is the one-seed form; tests check it).
+
+Schedule (docs/design.md): collection in rounds of ``parallel_envs`` episodes per seed with the batched
+simulator and one batched greedy call per step; after a round, ``updates_per_episode`` (50) minibatch updates
+per collected episode, the paper's ratio of gradient steps to experience. Rounds stop at every validation
+point and target copy, so both happen at exact episode counts and a resumed run continues exactly.
 """
 from __future__ import annotations
 
@@ -17,7 +22,6 @@ import csv
 import dataclasses
 import json
 import math
-import random
 import shutil
 import time
 from dataclasses import dataclass
@@ -28,13 +32,15 @@ import torch
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import BatchCrowdSim, Outcome
-from crowd_sim_node.frames import N_ACTIONS, action_table, goal_frame_to_world, to_goal_frame
-from crowd_sim_node.metrics import compute_metrics, discounted_return_per_step
+from crowd_sim_node.frames import N_ACTIONS, goal_frame_to_world, to_goal_frame
+from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_return_per_step
 
-from .evaluate import run_batched_episodes
-from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
-from .planner import PlannerConfig, RolloutPlanner
+from .learners import QLearner, make_learner
+from .names import LEARNED_POLICIES
+from .planner import RolloutPlanner
 from .sgdqn import load_checkpoint, save_checkpoint
+
+TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
 
 
 @dataclass
@@ -45,6 +51,8 @@ class TrainConfig:
     """'simple' or 'complex'."""
     seed: int = 7
     """Seeds network initialisation, replay sampling and exploration (paper: 7, 17, ..., 57)."""
+    policy: str = "sg_dqn"
+    """The learned policy: 'sg_dqn' or 'dueling_dqn' (trained at planning depth 0)."""
     episodes: int = 10000
     """Training episodes (paper: 10000)."""
     replay_capacity: int = 100_000
@@ -52,7 +60,7 @@ class TrainConfig:
     batch_size: int = 100
     """Minibatch size (code: 100)."""
     updates_per_episode: int = 50
-    """Minibatch updates after each episode (paper: 50; the code's loop does 51)."""
+    """Minibatch updates per collected episode (paper: 50; the code's loop does 51)."""
     target_update_episodes: int = 500
     """Target network copy period C, episodes (paper: 500)."""
     epsilon_start: float = 0.5
@@ -72,158 +80,135 @@ class TrainConfig:
     complex-scenario run in a "wander to delay the collision" optimum: 0.00 vs 0.81 validation success
     after 1000 episodes (docs/design.md)."""
     planning_depth: int = 1
-    """Depth of the planner that chooses the greedy actions during training (paper: d = 1)."""
+    """Depth of the planner that chooses the greedy actions during training (paper: d = 1; dueling_dqn: 0)."""
     planning_width: int = 10
     """Width k of that planner (paper: 10)."""
     val_interval: int = 500
-    """Validate, checkpoint (and copy the target) every this many episodes."""
+    """Validate and checkpoint every this many episodes."""
     val_cases: int = 100
     """Validation cases 0..val_cases-1 (paper: 100)."""
     parallel_envs: int = 4
-    """Episodes collected at once with the batched simulator (1 = the paper's sequential loop)."""
+    """Episodes per seed collected in one round with the batched simulator (1 = the paper's sequential loop)."""
     threads: int = 1
     """torch intra-op threads (on 2 cores, 1 thread per run was fastest; run two trainings in parallel)."""
     attention_hidden: int = 0
     """Attention FCN hidden size (0 = linear, the original GAT form); see ModelConfig."""
+
+    def __post_init__(self) -> None:
+        if self.policy not in LEARNED_POLICIES:
+            raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
+        for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
+                     "parallel_envs", "threads", "replay_capacity"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
 
 # ---------------------------------------------------------------------------------------------------
-# Replay memory: transitions already transformed into the goal frame, as float32 tensors.
+# Replay memory: one per seed, stored as (S, capacity, ...) float32 tensors in the goal frame.
 # ---------------------------------------------------------------------------------------------------
 class ReplayMemory:
     FIELDS = ("robot", "humans", "mask", "action", "reward", "next_robot", "next_humans", "next_mask",
               "done", "pred_target")
+    CACHE_FIELDS = ("next_target_q", "target_stale")
 
-    def __init__(self, capacity: int, n_humans: int) -> None:
-        self.capacity, self.size, self.pos = capacity, 0, 0
-        self.robot = torch.zeros(capacity, 9)
-        self.humans = torch.zeros(capacity, n_humans, 5)
-        self.mask = torch.zeros(capacity, n_humans, dtype=torch.bool)
-        self.action = torch.zeros(capacity, dtype=torch.long)
-        self.reward = torch.zeros(capacity)
-        self.next_robot = torch.zeros(capacity, 9)
-        self.next_humans = torch.zeros(capacity, n_humans, 5)
-        self.next_mask = torch.zeros(capacity, n_humans, dtype=torch.bool)
-        self.done = torch.zeros(capacity)
-        self.pred_target = torch.zeros(capacity, n_humans, 5)
+    def __init__(self, capacity: int, n_humans: int, seeds: int = 1) -> None:
+        S = self.seeds = seeds
+        self.capacity = capacity
+        self.size = [0] * S
+        self.pos = [0] * S
+        self.robot = torch.zeros(S, capacity, 9)
+        self.humans = torch.zeros(S, capacity, n_humans, 5)
+        self.mask = torch.zeros(S, capacity, n_humans, dtype=torch.bool)
+        self.action = torch.zeros(S, capacity, dtype=torch.long)
+        self.reward = torch.zeros(S, capacity)
+        self.next_robot = torch.zeros(S, capacity, 9)
+        self.next_humans = torch.zeros(S, capacity, n_humans, 5)
+        self.next_mask = torch.zeros(S, capacity, n_humans, dtype=torch.bool)
+        self.done = torch.zeros(S, capacity)
+        self.pred_target = torch.zeros(S, capacity, n_humans, 5)
         """The humans at t+1 in the goal frame of t: what the environment model must predict."""
-        self.next_target_q = torch.zeros(capacity, N_ACTIONS)
+        self.next_target_q = torch.zeros(S, capacity, N_ACTIONS)
         """Q_target(s', .) per transition, cached: the target network changes only every C episodes, so
         its values are computed once per transition and copy (:meth:`sync_target_q`), not per minibatch."""
-        self.target_stale = torch.ones(capacity, dtype=torch.bool)
+        self.target_stale = torch.ones(S, capacity, dtype=torch.bool)
 
     def add(self, world_robot: np.ndarray, world_humans: np.ndarray, action: np.ndarray, reward: np.ndarray,
             next_world_robot: np.ndarray, next_world_humans: np.ndarray, done: np.ndarray,
-            mask: np.ndarray | None = None, next_mask: np.ndarray | None = None) -> None:
-        """Add a batch of world-frame transitions: robot (B, 9), humans (B, N, 5), action (B,), ..."""
+            mask: np.ndarray | None = None, next_mask: np.ndarray | None = None, seed: int = 0) -> None:
+        """Add a batch of world-frame transitions to seed index ``seed``'s memory: robot (B, 9), humans
+        (B, N, 5), action (B,), reward (B,), next robot/humans, done (B,)."""
         n = world_robot.shape[0]
+        if n == 0:
+            return
         r, h = to_goal_frame(world_robot, world_humans)
         r2, h2 = to_goal_frame(next_world_robot, next_world_humans)
         _, target = to_goal_frame(world_robot, next_world_humans)
         mask = np.ones(world_humans.shape[:2], bool) if mask is None else mask
         next_mask = mask if next_mask is None else next_mask
-        idx = (self.pos + np.arange(n)) % self.capacity
+        idx = torch.as_tensor((self.pos[seed] + np.arange(n)) % self.capacity)
         t = torch.as_tensor
-        self.robot[idx] = t(r, dtype=torch.float32)
-        self.humans[idx] = t(h, dtype=torch.float32)
-        self.mask[idx] = t(mask)
-        self.action[idx] = t(action, dtype=torch.long)
-        self.reward[idx] = t(reward, dtype=torch.float32)
-        self.next_robot[idx] = t(r2, dtype=torch.float32)
-        self.next_humans[idx] = t(h2, dtype=torch.float32)
-        self.next_mask[idx] = t(next_mask)
-        self.done[idx] = t(done, dtype=torch.float32)
-        self.pred_target[idx] = t(target, dtype=torch.float32)
-        self.target_stale[idx] = True
-        self.pos = int((self.pos + n) % self.capacity)
-        self.size = int(min(self.size + n, self.capacity))
+        s = seed
+        self.robot[s, idx] = t(r, dtype=torch.float32)
+        self.humans[s, idx] = t(h, dtype=torch.float32)
+        self.mask[s, idx] = t(mask)
+        self.action[s, idx] = t(action, dtype=torch.long)
+        self.reward[s, idx] = t(reward, dtype=torch.float32)
+        self.next_robot[s, idx] = t(r2, dtype=torch.float32)
+        self.next_humans[s, idx] = t(h2, dtype=torch.float32)
+        self.next_mask[s, idx] = t(next_mask)
+        self.done[s, idx] = t(done, dtype=torch.float32)
+        self.pred_target[s, idx] = t(target, dtype=torch.float32)
+        self.target_stale[s, idx] = True
+        self.pos[s] = int((self.pos[s] + n) % self.capacity)
+        self.size[s] = int(min(self.size[s] + n, self.capacity))
 
-    CACHE_FIELDS = ("next_target_q", "target_stale")
-
-    def sample(self, batch_size: int) -> dict[str, torch.Tensor]:
-        """A uniform minibatch: every field, plus ``next_target_q`` (valid after :meth:`sync_target_q`)."""
-        idx = torch.randint(0, self.size, (batch_size,))
-        return {f: getattr(self, f)[idx] for f in self.FIELDS + ("next_target_q",)}
+    def sample(self, batch_size: int, generators: list[torch.Generator], active: list[bool]) -> dict[str, torch.Tensor]:
+        """A uniform minibatch per active seed, every field as (S, batch_size, ...) plus ``next_target_q``
+        (valid after :meth:`sync_target_q`). Inactive seeds draw nothing from their generator (their rows
+        are filler), so a seed samples exactly what it would sample alone."""
+        idx = torch.zeros(self.seeds, batch_size, dtype=torch.long)
+        for s in range(self.seeds):
+            if active[s]:
+                idx[s] = torch.randint(0, self.size[s], (batch_size,), generator=generators[s])
+        rows = torch.arange(self.seeds)[:, None]
+        return {f: getattr(self, f)[rows, idx] for f in self.FIELDS + ("next_target_q",)}
 
     def invalidate_target_q(self) -> None:
-        """The target network changed: every cached Q_target(s', .) must be recomputed."""
+        """The target networks changed: every cached Q_target(s', .) must be recomputed."""
         self.target_stale[:] = True
 
     @torch.no_grad()
-    def sync_target_q(self, target_net: DuelingQNetwork, chunk: int = 4096) -> None:
-        """Compute Q_target(s', .) for the transitions added (or invalidated) since the last call."""
-        stale = torch.nonzero(self.target_stale[: self.size]).squeeze(1)
-        for start in range(0, len(stale), chunk):
-            i = stale[start:start + chunk]
-            self.next_target_q[i] = target_net(self.next_robot[i], self.next_humans[i], self.next_mask[i])
-        self.target_stale[stale] = False
+    def sync_target_q(self, learner: QLearner, chunk: int = 4096) -> None:
+        """Compute Q_target(s', .) for the transitions added (or invalidated) since the last call, all seeds
+        in one batched call per chunk (seeds with fewer stale entries are padded; padding is not written)."""
+        stale = [torch.nonzero(self.target_stale[s, : self.size[s]]).squeeze(1) for s in range(self.seeds)]
+        longest = max(len(x) for x in stale)
+        rows = torch.arange(self.seeds)[:, None]
+        for start in range(0, longest, chunk):
+            parts = [x[start:start + chunk] for x in stale]
+            width = max(len(x) for x in parts)
+            idx = torch.zeros(self.seeds, width, dtype=torch.long)
+            for s, x in enumerate(parts):
+                idx[s, : len(x)] = x
+            values = learner.target_values(self.next_robot[rows, idx], self.next_humans[rows, idx],
+                                           self.next_mask[rows, idx])
+            for s, x in enumerate(parts):
+                self.next_target_q[s, x] = values[s, : len(x)]
+        for s in range(self.seeds):
+            self.target_stale[s, : self.size[s]] = False
 
-    def state_dict(self) -> dict:
-        return {"size": self.size, "pos": self.pos,
-                **{f: getattr(self, f)[: self.size].clone() for f in self.FIELDS + self.CACHE_FIELDS}}
+    def seed_state_dict(self, s: int) -> dict:
+        n = self.size[s]
+        return {"size": n, "pos": self.pos[s],
+                **{f: getattr(self, f)[s, :n].clone() for f in self.FIELDS + self.CACHE_FIELDS}}
 
-    def load_state_dict(self, state: dict) -> None:
-        self.size, self.pos = state["size"], state["pos"]
+    def load_seed_state_dict(self, s: int, state: dict) -> None:
+        self.size[s], self.pos[s] = state["size"], state["pos"]
         for f in self.FIELDS + self.CACHE_FIELDS:
-            getattr(self, f)[: self.size] = state[f]
-
-
-# ---------------------------------------------------------------------------------------------------
-# The two updates of one minibatch
-# ---------------------------------------------------------------------------------------------------
-def td_loss(q_net: DuelingQNetwork, target_net: DuelingQNetwork | None, batch: dict[str, torch.Tensor],
-            step_discount: float, double_dqn: bool) -> torch.Tensor:
-    """mean (y - Q(s, a))^2 with y = r + gamma (1 - done) Q'(s', a'); a' = argmax Q(s', .) (Double DQN) or
-    argmax Q'(s', .). Q'(s', .) is ``batch["next_target_q"]`` when ``target_net`` is None (the cache)."""
-    q_sa = q_net(batch["robot"], batch["humans"], batch["mask"]).gather(1, batch["action"][:, None]).squeeze(1)
-    with torch.no_grad():
-        if target_net is None:
-            next_target = batch["next_target_q"]
-        else:
-            next_target = target_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
-        if double_dqn:
-            next_online = q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
-            next_value = next_target.gather(1, next_online.argmax(1, keepdim=True)).squeeze(1)
-        else:
-            next_value = next_target.max(1).values
-        td_target = batch["reward"] + step_discount * (1.0 - batch["done"]) * next_value
-    return torch.mean((td_target - q_sa) ** 2)
-
-
-def model_loss(env_model: EnvironmentModel, batch: dict[str, torch.Tensor]) -> torch.Tensor:
-    """MSE between predicted and real next human states (goal frame of t), padding excluded."""
-    pred = env_model(batch["robot"], batch["humans"], batch["mask"])
-    err = (pred - batch["pred_target"]) ** 2
-    m = batch["mask"][..., None].float()
-    return (err * m).sum() / (m.sum() * err.shape[-1]).clamp(min=1.0)
-
-
-def td_update(q_net: DuelingQNetwork, target_net: DuelingQNetwork | None, optimizer: torch.optim.Optimizer,
-              batch: dict[str, torch.Tensor], step_discount: float, double_dqn: bool) -> float:
-    """One Q step on :func:`td_loss`; returns the loss."""
-    loss = td_loss(q_net, target_net, batch, step_discount, double_dqn)
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    optimizer.step()
-    return loss.item()
-
-
-def joint_update(q_net: DuelingQNetwork, env_model: EnvironmentModel, optimizer: torch.optim.Optimizer,
-                 batch: dict[str, torch.Tensor], step_discount: float, double_dqn: bool) -> tuple[float, float]:
-    """One Q step and one environment-model step on the same minibatch, with cached target values.
-
-    The two networks share no parameters, so one backward of the summed losses and one Adam step over
-    both parameter sets give exactly the two separate updates (Adam is per parameter), at less overhead.
-    """
-    q_l = td_loss(q_net, None, batch, step_discount, double_dqn)
-    m_l = model_loss(env_model, batch)
-    optimizer.zero_grad(set_to_none=True)
-    (q_l + m_l).backward()
-    optimizer.step()
-    return q_l.item(), m_l.item()
+            getattr(self, f)[s, : state["size"]] = state[f]
 
 
 def epsilon_at(cfg: TrainConfig, episode: int) -> float:
@@ -240,191 +225,257 @@ def make_batch_policy(planner: RolloutPlanner, actions_goal: torch.Tensor):
     return policy
 
 
-# ---------------------------------------------------------------------------------------------------
-# Algorithm 1
-# ---------------------------------------------------------------------------------------------------
-def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
-          sim_cfg: SimConfig | None = None, prefill=None) -> Path:
-    """Train SG-DQN; returns the path of the best checkpoint (``out/best.pt``).
+def _goal_frame_stacks(robot: np.ndarray, humans: np.ndarray, S: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """World-frame (S * X, ...) arrays -> goal-frame float32 tensors (S, X, ...)."""
+    rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32), torch.as_tensor(humans, dtype=torch.float32))
+    return rg.reshape(S, -1, rg.shape[-1]), hg.reshape(S, -1, *hg.shape[1:])
 
-    :param prefill: optional callable(memory) that fills the replay memory before training (bags).
+
+def validate_seeds(learner: QLearner, sim_cfg: SimConfig, phase: str, case_ids: list[int]) -> list[list[EpisodeRecord]]:
+    """Every seed's greedy policy on the same cases, all S x len(case_ids) episodes in one batched simulator
+    (each step one greedy call for all of them); returns the records per seed."""
+    S, V = learner.seeds, len(case_ids)
+    sims = BatchCrowdSim(sim_cfg, S * V)
+    for s in range(S):
+        for i, case in enumerate(case_ids):
+            sims.reset_episode(s * V + i, phase, case)
+    rewards: list[list[float]] = [[] for _ in range(S * V)]
+    discomfort = np.zeros(S * V, dtype=np.int64)
+    outcome = np.zeros(S * V, dtype=np.int64)
+    end_time = np.zeros(S * V)
+    while not sims.done.all():
+        obs = sims.observe()
+        actions = learner.greedy(*_goal_frame_stacks(obs.robot, obs.humans, S)).reshape(-1)
+        live = ~sims.done
+        velocity = goal_frame_to_world(learner.actions_goal[actions].double().numpy(), obs.robot)
+        _, reward, done, info = sims.step(velocity, active=live)
+        for b in np.flatnonzero(live):
+            rewards[b].append(float(reward[b]))
+        discomfort += info.discomfort
+        outcome = np.where(done, info.outcome, outcome)
+        end_time = np.where(done, info.time, end_time)
+    return [[EpisodeRecord(case_id=int(c), outcome=Outcome(int(outcome[s * V + i])).name.lower(),
+                           time=float(end_time[s * V + i]), rewards=rewards[s * V + i],
+                           discomfort_steps=int(discomfort[s * V + i])) for i, c in enumerate(case_ids)]
+            for s in range(S)]
+
+
+# ---------------------------------------------------------------------------------------------------
+# Algorithm 1, for S seeds at once
+# ---------------------------------------------------------------------------------------------------
+class _SeedRun:
+    """One seed's bookkeeping: its folder, streams, logs and best validation."""
+
+    def __init__(self, cfg: TrainConfig, out: Path) -> None:
+        self.cfg, self.out = cfg, out
+        self.sample_rng = torch.Generator().manual_seed(cfg.seed)
+        self.explore_rng = np.random.default_rng(cfg.seed)
+        self.history: list[dict] = []
+        self.val_history: list[dict] = []
+        self.best: dict | None = None
+
+
+def train_seeds(cfg: TrainConfig, seeds: list[int], outs: list[str | Path], resume: bool = False,
+                progress: bool = True, sim_cfg: SimConfig | None = None, prefill=None,
+                timings: dict | None = None) -> list[Path]:
+    """Train ``cfg.policy`` for every seed in ``seeds`` at once, seed ``seeds[i]`` into ``outs[i]``; returns
+    each seed's best checkpoint (``outs[i]/best.pt``).
+
+    :param prefill: optional callable(memory) that fills the replay memories before training (bags).
+    :param timings: if given, receives the wall time (s) spent in collection, updates and validation.
     """
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    timings = {} if timings is None else timings
+    for key in ("collect_s", "update_s", "validate_s"):
+        timings.setdefault(key, 0.0)
+    if len(seeds) != len(outs) or not seeds or len(set(seeds)) != len(seeds):
+        raise ValueError(f"need one output folder per seed and distinct seeds, got seeds {seeds} and {len(outs)} folders")
+    S, P = len(seeds), cfg.parallel_envs
+    runs = [_SeedRun(dataclasses.replace(cfg, seed=seed), Path(out)) for seed, out in zip(seeds, outs)]
+    for run in runs:
+        run.out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
-    random.seed(cfg.seed)
-    np.random.seed(cfg.seed)
-    torch.manual_seed(cfg.seed)
-    explore_rng = np.random.default_rng(cfg.seed)
-
     sim_cfg = sim_cfg or SimConfig.for_scenario(cfg.scenario)
-    step_discount = cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
-    model_cfg = ModelConfig(attention_hidden=cfg.attention_hidden)
-    q_net, target_net, env_model = DuelingQNetwork(model_cfg), DuelingQNetwork(model_cfg), EnvironmentModel(model_cfg)
-    target_net.load_state_dict(q_net.state_dict())
-    target_net.requires_grad_(False)
-    # One Adam over both networks = Adam for Q and Adam for the model with the same lr (it is per parameter).
-    optimizer = torch.optim.Adam([*q_net.parameters(), *env_model.parameters()], lr=cfg.learning_rate, fused=True)
-    memory = ReplayMemory(cfg.replay_capacity, sim_cfg.human_num)
-    actions_goal = torch.as_tensor(action_table(sim_cfg.robot_v_pref), dtype=torch.float32)
-    planner = RolloutPlanner(q_net, env_model, actions_goal, sim_cfg.reward,
-                             PlannerConfig(depth=cfg.planning_depth, width=cfg.planning_width,
-                                           discount=step_discount, time_step=sim_cfg.time_step))
-    sims = BatchCrowdSim(sim_cfg, cfg.parallel_envs)
-    episodes_done, best, elapsed_before = 0, None, 0.0
-    history: list[dict] = []
-    val_history: list[dict] = []
+    learner = make_learner(cfg.policy, cfg, sim_cfg, seeds)
+    memory = ReplayMemory(cfg.replay_capacity, sim_cfg.human_num, S)
+    step_discount = learner.step_discount
+    episodes_done, elapsed_before = 0, 0.0
 
-    state_path = out / "train_state.pt"
-    if resume and state_path.exists():
-        st = torch.load(state_path, map_location="cpu", weights_only=False)
-        if "optimizer" not in st:
-            raise ValueError(f"--resume: {state_path} was written by an older sg_dqn_nav (separate Q and model "
-                             f"optimizers); it cannot continue exactly: start a new --out folder")
-        if st["train_config"] != cfg.to_dict():
-            raise ValueError(f"--resume: {state_path} was written with a different config: {st['train_config']}")
-        q_net.load_state_dict(st["q_net"]); target_net.load_state_dict(st["target_net"])
-        env_model.load_state_dict(st["env_model"])
-        optimizer.load_state_dict(st["optimizer"])
-        memory.load_state_dict(st["memory"])
-        torch.set_rng_state(st["torch_rng"]); np.random.set_state(st["np_rng"]); random.setstate(st["py_rng"])
-        explore_rng.bit_generator.state = st["explore_rng"]
-        episodes_done, best, elapsed_before = st["episodes_done"], st["best"], st["elapsed"]
-        history, val_history = st["history"], st["val_history"]
+    states = [run.out / "train_state.pt" for run in runs]
+    present = [p.exists() for p in states]
+    if resume and any(present):
+        if not all(present):
+            missing = [str(p) for p, ok in zip(states, present) if not ok]
+            raise ValueError(f"--resume: the group's seeds must resume together; missing {missing}")
+        done_counts = set()
+        for s, (run, path) in enumerate(zip(runs, states)):
+            st = torch.load(path, map_location="cpu", weights_only=False)
+            if st.get("format") != TRAIN_STATE_FORMAT:
+                raise ValueError(f"--resume: {path} was written by an older sg_dqn_nav (before the seed-batched "
+                                 f"trainer); it cannot continue exactly: start a new --out folder")
+            if st["train_config"] != run.cfg.to_dict():
+                raise ValueError(f"--resume: {path} was written with a different config: {st['train_config']}")
+            learner.load_seed_state(s, st["learner"])
+            memory.load_seed_state_dict(s, st["memory"])
+            run.sample_rng.set_state(st["sample_rng"])
+            run.explore_rng.bit_generator.state = st["explore_rng"]
+            run.best, run.history, run.val_history = st["best"], st["history"], st["val_history"]
+            done_counts.add(st["episodes_done"])
+            elapsed_before = max(elapsed_before, st["elapsed"])
+        if len(done_counts) != 1:
+            raise ValueError(f"--resume: the seeds' states are at different episodes {sorted(done_counts)}")
+        episodes_done = done_counts.pop()
     elif prefill is not None:
         prefill(memory)
-    write_logs(out, history, val_history)
-    (out / "config.json").write_text(json.dumps({"train": cfg.to_dict(), "sim": sim_cfg.to_dict(),
-                                                 "model": model_cfg.to_dict()}, indent=2))
+    for run in runs:
+        write_logs(run.out, run.history, run.val_history)
+        (run.out / "config.json").write_text(json.dumps({"train": run.cfg.to_dict(), "sim": sim_cfg.to_dict(),
+                                                         "model": learner.model_cfg.to_dict()}, indent=2))
 
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=cfg.episodes, initial=episodes_done, unit="ep", dynamic_ncols=True,
-                   desc=f"train {cfg.scenario} seed {cfg.seed}")
+                   desc=f"train {cfg.policy} {cfg.scenario} seeds {','.join(map(str, seeds))}")
+    log = bar.write if bar is not None else (lambda msg: print(msg, flush=True))
     t_start = time.perf_counter()
-    started = episodes_done
-    slot_episode = np.full(cfg.parallel_envs, -1)
-    ep_rewards: list[list[float]] = [[] for _ in range(cfg.parallel_envs)]
-    ep_discomfort = np.zeros(cfg.parallel_envs, dtype=np.int64)
-    losses: list[tuple[float, float]] = []
+
+    def wall_time() -> float:
+        return elapsed_before + time.perf_counter() - t_start
 
     def validate_and_checkpoint() -> None:
-        nonlocal best
-        q_net.eval(); env_model.eval()
-        records = run_batched_episodes(make_batch_policy(planner, actions_goal), sim_cfg, "val",
-                                       list(range(cfg.val_cases)))
-        q_net.train(); env_model.train()
-        metrics = compute_metrics(records, sim_cfg.time_limit, sim_cfg.time_step, cfg.gamma, sim_cfg.robot_v_pref)
-        metrics.pop("run_time_ms")
-        metrics["episode"] = episodes_done
-        val_history.append(metrics)
-        info = {"episodes": episodes_done, "seed": cfg.seed, "val": metrics, "train_config": cfg.to_dict(),
-                "wall_time_s": elapsed_before + time.perf_counter() - t_start}
-        save_checkpoint(out / "last.pt", q_net, env_model, sim_cfg, info)
-        # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
-        shutil.copyfile(out / "last.pt", out / f"ckpt_{episodes_done}.pt")
-        score = (metrics["success"], metrics["avg_return"])
-        if best is None or score > tuple(best["score"]):
-            best = {"score": list(score), "episode": episodes_done, "val": metrics}
-            save_checkpoint(out / "best.pt", q_net, env_model, sim_cfg, dict(info, selected_as_best=True))
-        torch.save({
-            "train_config": cfg.to_dict(), "q_net": q_net.state_dict(), "target_net": target_net.state_dict(),
-            "env_model": env_model.state_dict(), "optimizer": optimizer.state_dict(),
-            "memory": memory.state_dict(), "torch_rng": torch.get_rng_state(), "np_rng": np.random.get_state(),
-            "py_rng": random.getstate(), "explore_rng": explore_rng.bit_generator.state,
-            "episodes_done": episodes_done, "best": best, "elapsed": info["wall_time_s"],
-            "history": history, "val_history": val_history,
-        }, state_path.with_suffix(".tmp"))
-        state_path.with_suffix(".tmp").replace(state_path)
-        write_logs(out, history, val_history)
-        log = bar.write if bar is not None else (lambda msg: print(msg, flush=True))
-        log(f"episode {episodes_done}: val success {metrics['success']:.2f} collision "
-            f"{metrics['collision']:.2f} nav {metrics['nav_time']:.2f}s return {metrics['avg_return']:.3f}")
+        t0 = time.perf_counter()
+        per_seed = validate_seeds(learner, sim_cfg, "val", list(range(cfg.val_cases)))
+        for s, (run, records) in enumerate(zip(runs, per_seed)):
+            metrics = compute_metrics(records, sim_cfg.time_limit, sim_cfg.time_step, cfg.gamma, sim_cfg.robot_v_pref)
+            metrics.pop("run_time_ms")
+            metrics["episode"] = episodes_done
+            run.val_history.append(metrics)
+            info = {"episodes": episodes_done, "seed": run.cfg.seed, "policy": cfg.policy, "val": metrics,
+                    "train_config": run.cfg.to_dict(), "wall_time_s": wall_time()}
+            q, env = learner.seed_networks(s)
+            save_checkpoint(run.out / "last.pt", q, env, sim_cfg, info)
+            # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
+            shutil.copyfile(run.out / "last.pt", run.out / f"ckpt_{episodes_done}.pt")
+            score = (metrics["success"], metrics["avg_return"])
+            if run.best is None or score > tuple(run.best["score"]):
+                run.best = {"score": list(score), "episode": episodes_done, "val": metrics}
+                save_checkpoint(run.out / "best.pt", q, env, sim_cfg, dict(info, selected_as_best=True))
+            tmp = run.out / "train_state.tmp"
+            torch.save({
+                "format": TRAIN_STATE_FORMAT, "train_config": run.cfg.to_dict(), "learner": learner.seed_state(s),
+                "memory": memory.seed_state_dict(s), "sample_rng": run.sample_rng.get_state(),
+                "explore_rng": run.explore_rng.bit_generator.state, "episodes_done": episodes_done,
+                "best": run.best, "elapsed": info["wall_time_s"], "history": run.history,
+                "val_history": run.val_history,
+            }, tmp)
+            tmp.replace(run.out / "train_state.pt")
+            write_logs(run.out, run.history, run.val_history)
+            log(f"seed {run.cfg.seed} episode {episodes_done}: val success {metrics['success']:.2f} collision "
+                f"{metrics['collision']:.2f} nav {metrics['nav_time']:.2f}s return {metrics['avg_return']:.3f}")
+        timings["validate_s"] += time.perf_counter() - t0
 
-    if episodes_done == 0 and not (resume and state_path.exists()):
-        validate_and_checkpoint()  # the untrained network, episode 0 (reference code does the same)
+    if episodes_done == 0:
+        validate_and_checkpoint()  # the untrained networks, episode 0 (reference code does the same)
 
-    obs = sims.observe()
+    sims = BatchCrowdSim(sim_cfg, S * P)
     while episodes_done < cfg.episodes:
-        # collection drains at every validation point and every target copy, so both happen at exact counts
-        block_end = min(cfg.episodes, (episodes_done // cfg.val_interval + 1) * cfg.val_interval,
-                        (episodes_done // cfg.target_update_episodes + 1) * cfg.target_update_episodes)
-        # ---- start episodes in free slots, up to the block boundary
-        for slot in range(cfg.parallel_envs):
-            if sims.done[slot] and started < block_end:
-                sims.reset_episode(slot, "train", started)
-                slot_episode[slot] = started
-                ep_rewards[slot], ep_discomfort[slot] = [], 0
-                started += 1
-        live = ~sims.done
-        obs = sims.observe()
-        if live.any():
-            # ---- epsilon-greedy over the planner's choice
-            idx = np.flatnonzero(live)
-            rg, hg = to_goal_frame(torch.as_tensor(obs.robot[idx], dtype=torch.float32),
-                                   torch.as_tensor(obs.humans[idx], dtype=torch.float32))
-            q_net.eval(); env_model.eval()
-            greedy = planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool)).numpy()
-            q_net.train(); env_model.train()
-            action = np.zeros(cfg.parallel_envs, dtype=np.int64)
-            for j, slot in enumerate(idx):
-                eps = epsilon_at(cfg, int(slot_episode[slot]))
-                action[slot] = explore_rng.integers(81) if explore_rng.random() < eps else greedy[j]
-            velocity = goal_frame_to_world(actions_goal[action].double().numpy(), obs.robot)
+        # A round ends at the next validation point, target copy or the end, so both happen at exact counts.
+        boundary = min(cfg.episodes, (episodes_done // cfg.val_interval + 1) * cfg.val_interval,
+                       (episodes_done // cfg.target_update_episodes + 1) * cfg.target_update_episodes)
+        n = min(P, boundary - episodes_done)
+        t_collect = time.perf_counter()
+        # ---- collect n episodes per seed (train cases episodes_done .. + n - 1, the same for every seed)
+        for s in range(S):
+            for j in range(n):
+                sims.reset_episode(s * P + j, "train", episodes_done + j)
+        ep_rewards: list[list[float]] = [[] for _ in range(S * P)]
+        ep_discomfort = np.zeros(S * P, dtype=np.int64)
+        ep_outcome = np.zeros(S * P, dtype=np.int64)
+        ep_time = np.zeros(S * P)
+        eps = [epsilon_at(cfg, episodes_done + j) for j in range(P)]
+        while not sims.done.all():
+            obs = sims.observe()
+            live = ~sims.done
+            greedy = learner.greedy(*_goal_frame_stacks(obs.robot, obs.humans, S)).numpy()  # (S, P)
+            action = np.zeros(S * P, dtype=np.int64)
+            for s, run in enumerate(runs):  # epsilon-greedy, each seed with its own stream, slots in order
+                for j in range(P):
+                    b = s * P + j
+                    if live[b]:
+                        explore = run.explore_rng.random() < eps[j]
+                        action[b] = run.explore_rng.integers(N_ACTIONS) if explore else greedy[s, j]
+            velocity = goal_frame_to_world(learner.actions_goal[action].double().numpy(), obs.robot)
             next_obs, reward, done, info = sims.step(velocity, active=live)
             terminal = (info.outcome == Outcome.SUCCESS) | (info.outcome == Outcome.COLLISION)
             keep = live if cfg.terminal_transitions else (live & ~done)
-            if keep.any():
-                memory.add(obs.robot[keep], obs.humans[keep], action[keep], reward[keep],
-                           next_obs.robot[keep], next_obs.humans[keep], terminal[keep])
-            for slot in idx:
-                ep_rewards[slot].append(float(reward[slot]))
-                ep_discomfort[slot] += int(info.discomfort[slot])
-            # ---- after every finished episode: 50 minibatch updates (Q, then the environment model)
-            for slot in np.flatnonzero(done):
-                episodes_done += 1
-                q_losses, m_losses = [], []
-                if memory.size >= cfg.batch_size:
-                    memory.sync_target_q(target_net)
-                    for _ in range(cfg.updates_per_episode):
-                        q_l, m_l = joint_update(q_net, env_model, optimizer, memory.sample(cfg.batch_size),
-                                                step_discount, cfg.double_dqn)
-                        q_losses.append(q_l)
-                        m_losses.append(m_l)
-                outcome = Outcome(int(info.outcome[slot])).name.lower()
-                rewards = ep_rewards[slot]
-                history.append({
-                    "episode": episodes_done, "case_id": int(slot_episode[slot]), "outcome": outcome,
-                    "time": float(info.time[slot]), "total_reward": float(sum(rewards)),
+            for s in range(S):
+                k = np.flatnonzero(keep[s * P:(s + 1) * P]) + s * P
+                memory.add(obs.robot[k], obs.humans[k], action[k], reward[k], next_obs.robot[k],
+                           next_obs.humans[k], terminal[k], seed=s)
+            for b in np.flatnonzero(live):
+                ep_rewards[b].append(float(reward[b]))
+            ep_discomfort += info.discomfort
+            ep_outcome = np.where(done, info.outcome, ep_outcome)
+            ep_time = np.where(done, info.time, ep_time)
+        t_update = time.perf_counter()
+        timings["collect_s"] += t_update - t_collect
+        # ---- the round's minibatch updates: 50 per collected episode, all seeds in one batched step each
+        active = [memory.size[s] >= cfg.batch_size for s in range(S)]
+        losses = torch.full((cfg.updates_per_episode * n, S, 2), math.nan)
+        if any(active):
+            memory.sync_target_q(learner)
+            active_t = torch.tensor(active)
+            for u in range(cfg.updates_per_episode * n):
+                batch = memory.sample(cfg.batch_size, [run.sample_rng for run in runs], active)
+                losses[u] = learner.update(batch, active_t)
+            losses[:, ~active_t] = math.nan
+        timings["update_s"] += time.perf_counter() - t_update
+        # ---- logs, one entry per episode
+        now = wall_time()
+        for s, run in enumerate(runs):
+            for j in range(n):
+                b, ep = s * P + j, episodes_done + j
+                rewards = ep_rewards[b]
+                chunk = losses[j * cfg.updates_per_episode:(j + 1) * cfg.updates_per_episode, s]
+                run.history.append({
+                    "episode": ep + 1, "case_id": ep, "outcome": Outcome(int(ep_outcome[b])).name.lower(),
+                    "time": float(ep_time[b]), "total_reward": float(sum(rewards)),
                     "avg_return": discounted_return_per_step(rewards, step_discount),
-                    "discomfort": int(ep_discomfort[slot]) / max(1, len(rewards)),
-                    "epsilon": epsilon_at(cfg, int(slot_episode[slot])),
-                    "q_loss": float(np.mean(q_losses)) if q_losses else math.nan,
-                    "model_loss": float(np.mean(m_losses)) if m_losses else math.nan,
-                    "wall_time_s": elapsed_before + time.perf_counter() - t_start,
+                    "discomfort": int(ep_discomfort[b]) / max(1, len(rewards)),
+                    "epsilon": eps[j],
+                    "q_loss": float(chunk[:, 0].mean()) if active[s] else math.nan,
+                    "model_loss": float(chunk[:, 1].mean()) if active[s] else math.nan,
+                    "wall_time_s": now,
                 })
-                recent = history[-100:]
-                if bar is None and episodes_done % 100 == 0:
-                    print(f"episode {episodes_done}: epsilon {history[-1]['epsilon']:.3f}, success (last 100) "
-                          f"{sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}, q_loss "
-                          f"{history[-1]['q_loss']:.4f}, {history[-1]['wall_time_s']:.0f} s", flush=True)
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(eps=f"{history[-1]['epsilon']:.2f}",
-                                    success=f"{sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}",
-                                    loss=f"{history[-1]['q_loss']:.3f}")
-        # ---- block boundary: every slot idle -> target copy, validation, checkpoint
-        if sims.done.all() and started == block_end == episodes_done:
-            if episodes_done % cfg.target_update_episodes == 0 or episodes_done == cfg.episodes:
-                target_net.load_state_dict(q_net.state_dict())
-                memory.invalidate_target_q()
-            if episodes_done % cfg.val_interval == 0 or episodes_done == cfg.episodes:
-                validate_and_checkpoint()
+        episodes_done += n
+        if bar is not None:
+            bar.update(n)
+            recent = [h for run in runs for h in run.history[-100:]]
+            bar.set_postfix(eps=f"{eps[n - 1]:.2f}",
+                            success=f"{sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}")
+        elif episodes_done % 100 < n or episodes_done == cfg.episodes:
+            for run in runs:
+                recent = run.history[-100:]
+                log(f"seed {run.cfg.seed} episode {episodes_done}: epsilon {recent[-1]['epsilon']:.3f}, success "
+                    f"(last 100) {sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}, q_loss "
+                    f"{recent[-1]['q_loss']:.4f}, {now:.0f} s")
+        # ---- round boundary: target copy, validation, checkpoints
+        if episodes_done % cfg.target_update_episodes == 0 or episodes_done == cfg.episodes:
+            learner.copy_target()
+            memory.invalidate_target_q()
+        if episodes_done % cfg.val_interval == 0 or episodes_done == cfg.episodes:
+            validate_and_checkpoint()
     if bar is not None:
         bar.close()
-    plot_training_curves(out, history)
-    return out / "best.pt"
+    for run in runs:
+        plot_training_curves(run.out, run.history)
+    return [run.out / "best.pt" for run in runs]
+
+
+def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
+          sim_cfg: SimConfig | None = None, prefill=None) -> Path:
+    """The one-seed form of :func:`train_seeds`: seed ``cfg.seed`` into ``out``; returns ``out/best.pt``."""
+    return train_seeds(cfg, [cfg.seed], [out], resume, progress, sim_cfg, prefill)[0]
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -479,21 +530,31 @@ def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
     return path
 
 
-def main_train(policy: str, scenario: str, seed: int, out: str, episodes: int | None, resume: bool,
-               overrides: dict | None = None, progress: bool = True, from_bags: str | None = None) -> Path:
-    if policy not in ("sg_dqn",):
-        raise ValueError(f"training is implemented for policy 'sg_dqn' (dueling_dqn = the same model at depth 0), "
-                         f"got {policy!r}")
-    cfg = TrainConfig(scenario=scenario, seed=seed, **(overrides or {}))
+def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes: int | None, resume: bool,
+               overrides: dict | None = None, progress: bool = True, from_bags: str | None = None,
+               seeds: list[int] | None = None) -> list[Path]:
+    """``sg-dqn-nav train``: one seed into OUT (``seed``), or several into OUT/seed_<N>/ (``seeds``)."""
+    if policy not in LEARNED_POLICIES:
+        raise ValueError(f"no trainer for policy {policy!r}: trainable policies are {LEARNED_POLICIES}")
+    overrides = dict(overrides or {})
+    if policy == "dueling_dqn":
+        if overrides.get("planning_depth", 0) != 0:
+            raise ValueError("dueling_dqn trains at planning depth 0; use --policy sg_dqn for depth > 0")
+        overrides["planning_depth"] = 0
+    group = seeds is not None
+    seed_list = list(seeds) if group else [7 if seed is None else seed]
+    cfg = TrainConfig(scenario=scenario, seed=seed_list[0], policy=policy, **overrides)
     if episodes is not None:
         cfg = dataclasses.replace(cfg, episodes=episodes)
+    outs = [Path(out) / f"seed_{s}" for s in seed_list] if group else [Path(out)]
     prefill = None
     if from_bags:
         from .bag_training import prefill_from_bags
 
         prefill = prefill_from_bags(from_bags, SimConfig.for_scenario(scenario), cfg.terminal_transitions)
-    best = train(cfg, out, resume=resume, progress=progress, prefill=prefill)
-    ck = load_checkpoint(best)
-    print(f"best checkpoint {best} (episode {ck.meta['train_info'].get('episodes')}, "
-          f"val {json.dumps(ck.meta['train_info'].get('val'))})")
-    return best
+    bests = train_seeds(cfg, seed_list, outs, resume=resume, progress=progress, prefill=prefill)
+    for s, best in zip(seed_list, bests):
+        ck = load_checkpoint(best)
+        print(f"seed {s}: best checkpoint {best} (episode {ck.meta['train_info'].get('episodes')}, "
+              f"val {json.dumps(ck.meta['train_info'].get('val'))})")
+    return bests

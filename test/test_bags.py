@@ -190,7 +190,7 @@ def test_training_prefilled_from_bags(run, tmp_path):
     out, bags, records = run
     memory = ReplayMemory(1000, 5)
     prefill_from_bags(out, SimConfig(), terminal_transitions=True)(memory)
-    assert memory.size == sum(len(r.rewards) for r in records)
+    assert memory.size == [sum(len(r.rewards) for r in records)]
     cfg = TrainConfig(episodes=2, val_interval=2, val_cases=2, batch_size=16, updates_per_episode=2,
                       parallel_envs=2, replay_capacity=2000)
     best = train(cfg, tmp_path, progress=False, prefill=prefill_from_bags(out, SimConfig(), False))

@@ -14,11 +14,12 @@ from torch import nn
 
 from crowd_sim_node.config import RewardConfig, SimConfig
 from crowd_sim_node.frames import action_table, to_goal_frame
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig
+from sg_dqn_nav.learners import SeedAdam, model_loss, td_loss
+from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig, stack_seeds
 from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner
 from sg_dqn_nav.selection import select_checkpoint, validate_checkpoint
 from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint, save_checkpoint
-from sg_dqn_nav.train import ReplayMemory, TrainConfig, joint_update, model_loss, td_update, train
+from sg_dqn_nav.train import ReplayMemory, TrainConfig, train
 
 torch.set_num_threads(1)
 ACTIONS = torch.as_tensor(action_table(), dtype=torch.float32)
@@ -210,6 +211,11 @@ def test_planner_avoids_a_predicted_collision():
     assert int(planner.plan(robot, human, mask)[0]) != straight_fast
 
 
+def _seed_batch(batch: dict) -> dict:
+    """A plain (B, ...) batch as the seed-stacked (1, B, ...) layout of the trainer."""
+    return {k: v[None] for k, v in batch.items()}
+
+
 def test_double_dqn_target_and_done_masking():
     torch.manual_seed(2)
     q_net, target = DuelingQNetwork(), DuelingQNetwork()
@@ -223,51 +229,125 @@ def test_double_dqn_target_and_done_masking():
     with torch.no_grad():
         q_sa = q_net(batch["robot"], batch["humans"], batch["mask"]).gather(1, batch["action"][:, None]).squeeze(1)
         a_next = q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"]).argmax(1)
-        v_next = target(batch["next_robot"], batch["next_humans"], batch["next_mask"]).gather(1, a_next[:, None]).squeeze(1)
+        next_target_q = target(batch["next_robot"], batch["next_humans"], batch["next_mask"])
+        v_next = next_target_q.gather(1, a_next[:, None]).squeeze(1)
         y = batch["reward"] + GAMMA * (1 - batch["done"]) * v_next
         expected = torch.mean((y - q_sa) ** 2).item()
-        plain_max = target(batch["next_robot"], batch["next_humans"], batch["next_mask"]).max(1).values
+        plain_max = next_target_q.max(1).values
         y_plain = batch["reward"] + GAMMA * (1 - batch["done"]) * plain_max
         expected_plain = torch.mean((y_plain - q_sa) ** 2).item()
-    frozen = torch.optim.SGD(q_net.parameters(), lr=0.0)
-    assert td_update(q_net, target, frozen, batch, GAMMA, double_dqn=True) == pytest.approx(expected, rel=1e-5)
-    assert td_update(q_net, target, frozen, batch, GAMMA, double_dqn=False) == pytest.approx(expected_plain, rel=1e-5)
+    stacked = _seed_batch(dict(batch, next_target_q=next_target_q))
+    q_stack = stack_seeds([q_net])
+    assert td_loss(q_stack, stacked, GAMMA, double_dqn=True).item() == pytest.approx(expected, rel=1e-5)
+    assert td_loss(q_stack, stacked, GAMMA, double_dqn=False).item() == pytest.approx(expected_plain, rel=1e-5)
     # done transitions bootstrap nothing: their target is the reward alone
     assert torch.allclose(y[batch["done"] == 1], batch["reward"][batch["done"] == 1])
 
 
-def test_joint_update_with_cached_targets_equals_the_two_separate_updates():
-    """One backward + one Adam over both networks with Q_target(s') from the replay cache gives the
-    paper's two updates (Q with a live target network, then the environment model)."""
+def _filled_memory(rng, seeds: int = 1, n: int = 40, humans_n: int = 3) -> ReplayMemory:
+    mem = ReplayMemory(64, humans_n, seeds)
+    for s in range(seeds):
+        states = [random_world_state(rng, humans_n) for _ in range(n)]
+        robots, humans = np.stack([st[0] for st in states]), np.stack([st[1] for st in states])
+        mem.add(robots, humans, rng.integers(0, 81, n), rng.normal(size=n), robots, humans + 0.05,
+                (rng.random(n) < 0.3).astype(float), seed=s)
+    return mem
+
+
+class _Targets:
+    """The learner side of ReplayMemory.sync_target_q: a target network seed stack."""
+
+    def __init__(self, stack):
+        self.stack = stack
+
+    def target_values(self, robot, humans, mask):
+        with torch.no_grad():
+            return self.stack(robot, humans, mask)
+
+
+def test_one_backward_and_seed_adam_equal_the_two_separate_torch_adam_updates():
+    """Q and the environment model in one seed stack each, one backward of the summed losses and one
+    SeedAdam step, give the paper's two updates (Q with Adam, then the model with Adam) within float error."""
     torch.manual_seed(3)
     rng = np.random.default_rng(3)
-    mem = ReplayMemory(64, 3)
-    states = [random_world_state(rng, 3) for _ in range(40)]
-    robots, humans = np.stack([s[0] for s in states]), np.stack([s[1] for s in states])
-    mem.add(robots, humans, rng.integers(0, 81, 40), rng.normal(size=40), robots, humans + 0.05,
-            (rng.random(40) < 0.3).astype(float))
+    mem = _filled_memory(rng)
     q_a, m_a, target = DuelingQNetwork(), EnvironmentModel(), DuelingQNetwork()
-    q_b, m_b = copy.deepcopy(q_a), copy.deepcopy(m_a)
+    q_b, m_b = stack_seeds([q_a]), stack_seeds([m_a])
     opt_q, opt_m = torch.optim.Adam(q_a.parameters(), lr=1e-3), torch.optim.Adam(m_a.parameters(), lr=1e-3)
-    opt_joint = torch.optim.Adam([*q_b.parameters(), *m_b.parameters()], lr=1e-3)
-    mem.sync_target_q(target)
-    assert not mem.target_stale[: mem.size].any()
-    for _ in range(3):
-        batch = mem.sample(16)
-        loss_q = td_update(q_a, target, opt_q, batch, GAMMA, double_dqn=True)
+    opt_joint = SeedAdam([q_b, m_b], 1, lr=1e-3)
+    mem.sync_target_q(_Targets(stack_seeds([target])))
+    assert not mem.target_stale[0, : mem.size[0]].any()
+    gen = torch.Generator().manual_seed(0)
+    for _ in range(5):
+        batch = mem.sample(16, [gen], [True])
+        plain = {k: v[0] for k, v in batch.items()}
+        # the paper's two updates on the plain networks, written out
+        opt_q.zero_grad()
+        q_sa = q_a(plain["robot"], plain["humans"], plain["mask"]).gather(1, plain["action"][:, None]).squeeze(1)
+        with torch.no_grad():
+            a_next = q_a(plain["next_robot"], plain["next_humans"], plain["next_mask"]).argmax(1)
+            v_next = plain["next_target_q"].gather(1, a_next[:, None]).squeeze(1)
+            y = plain["reward"] + GAMMA * (1 - plain["done"]) * v_next
+        loss_q = torch.mean((y - q_sa) ** 2)
+        loss_q.backward()
+        opt_q.step()
         opt_m.zero_grad()
-        model_loss(m_a, batch).backward()
+        ((m_a(plain["robot"], plain["humans"], plain["mask"]) - plain["pred_target"]) ** 2).mean().backward()
         opt_m.step()
-        joint_q, _ = joint_update(q_b, m_b, opt_joint, batch, GAMMA, double_dqn=True)
-        assert joint_q == pytest.approx(loss_q, rel=1e-5)
+        # the trainer's: one backward of the summed per-seed losses, one SeedAdam step over both stacks
+        opt_joint.zero_grad()
+        joint_q = td_loss(q_b, batch, GAMMA, True)
+        (joint_q + model_loss(m_b, batch)).sum().backward()
+        opt_joint.step()
+        assert float(joint_q[0].detach()) == pytest.approx(float(loss_q.detach()), rel=1e-5)
+    # Equal within float error: a batched matmul rounds differently from F.linear, and Adam normalises the
+    # gradients of parameters whose true gradient is ~0 (the attention's query biases, noise of 1e-13), so
+    # those drift by up to lr * steps * 1e-13 / eps ~ 1e-7 .. 1e-5; the networks' outputs agree to 1e-5.
     for a, b in [(q_a, q_b), (m_a, m_b)]:
         for (name, pa), pb in zip(a.named_parameters(), b.parameters()):
-            assert torch.allclose(pa, pb, atol=1e-6), name
+            assert torch.allclose(pa, pb[0], atol=5e-5), name
+    batch = mem.sample(32, [gen], [True])
+    with torch.no_grad():
+        args = (batch["robot"], batch["humans"], batch["mask"])
+        assert torch.allclose(q_a(*(x[0] for x in args)), q_b(*args)[0], atol=1e-5)
+        assert torch.allclose(m_a(*(x[0] for x in args)), m_b(*args)[0], atol=1e-5)
     # a new transition and a target copy make the cache stale again
-    mem.add(robots[:1], humans[:1], np.array([0]), np.zeros(1), robots[:1], humans[:1], np.zeros(1))
-    assert mem.target_stale[40] and not mem.target_stale[:40].any()
+    robots, humans = random_world_state(rng, 3)
+    mem.add(robots[None], humans[None], np.array([0]), np.zeros(1), robots[None], humans[None], np.zeros(1))
+    assert mem.target_stale[0, 40] and not mem.target_stale[0, :40].any()
     mem.invalidate_target_q()
-    assert mem.target_stale[: mem.size].all()
+    assert mem.target_stale[0, : mem.size[0]].all()
+
+
+def test_seed_adam_skips_inactive_seeds_and_counts_steps_per_seed():
+    torch.manual_seed(5)
+    nets = [DuelingQNetwork() for _ in range(3)]
+    stack = stack_seeds(nets)
+    opt = SeedAdam([stack], 3, lr=1e-2)
+    alone = copy.deepcopy(nets[2])
+    opt_alone = torch.optim.Adam(alone.parameters(), lr=1e-2)
+    r, h, m = torch.randn(3, 4, 9), torch.randn(3, 4, 2, 5), torch.ones(3, 4, 2, dtype=torch.bool)
+    before = [p.detach().clone() for p in stack.parameters()]
+    for step in range(4):
+        active = torch.tensor([step % 2 == 0, False, True])  # seed 0 every other step, seed 1 never
+        opt.zero_grad()
+        (stack(r, h, m).pow(2).mean(dim=(1, 2)) * active).sum().backward()
+        opt.step(active)
+        opt_alone.zero_grad()
+        alone(r[2], h[2], m[2]).pow(2).mean().backward()
+        opt_alone.step()
+    assert opt.steps() == [2.0, 0.0, 4.0]
+    for p, p0 in zip(stack.parameters(), before):
+        assert torch.equal(p[1], p0[1])       # never active: untouched
+    assert sum(not torch.equal(p[0], p0[0]) for p, p0 in zip(stack.parameters(), before)) > 20  # active: moved
+    # seed 2 = torch's Adam on that network alone, within float error: compared as functions, because at
+    # lr 1e-2 Adam turns the rounding noise of parameters with a ~zero true gradient (attention biases) into
+    # visible, harmless parameter drift (see the test above)
+    with torch.no_grad():
+        for probe in range(3):
+            torch.manual_seed(100 + probe)
+            x = (torch.randn(4, 9), torch.randn(4, 2, 5), torch.ones(4, 2, dtype=torch.bool))
+            assert torch.allclose(alone(*x), stack(*(v[None].expand(3, *v.shape) for v in x))[2], atol=1e-5)
 
 
 def test_folded_attention_equals_the_layers_applied_in_turn():
@@ -284,17 +364,23 @@ def test_folded_attention_equals_the_layers_applied_in_turn():
 
 def test_replay_memory_stores_goal_frame_and_model_targets():
     rng = np.random.default_rng(0)
-    mem = ReplayMemory(4, 2)
+    mem = ReplayMemory(4, 2, seeds=2)
     robots = np.stack([random_world_state(rng, 2)[0] for _ in range(3)])
     humans = np.stack([random_world_state(rng, 2)[1] for _ in range(3)])
     nxt = humans + 0.1
-    mem.add(robots, humans, np.array([1, 2, 3]), np.array([0.1, 0.2, 0.3]), robots, nxt, np.array([0, 0, 1]))
-    mem.add(robots[:2], humans[:2], np.array([4, 5]), np.zeros(2), robots[:2], nxt[:2], np.zeros(2))
-    assert mem.size == 4 and mem.pos == 1  # circular
-    assert mem.action.tolist() == [5, 2, 3, 4]
+    mem.add(robots, humans, np.array([1, 2, 3]), np.array([0.1, 0.2, 0.3]), robots, nxt, np.array([0, 0, 1]), seed=1)
+    mem.add(robots[:2], humans[:2], np.array([4, 5]), np.zeros(2), robots[:2], nxt[:2], np.zeros(2), seed=1)
+    assert mem.size == [0, 4] and mem.pos == [0, 1]  # circular, per seed
+    assert mem.action[1].tolist() == [5, 2, 3, 4]
     _, target = to_goal_frame(robots[1:2], nxt[1:2])
-    assert np.allclose(mem.pred_target[1].numpy(), target[0], atol=1e-6)
-    assert torch.all(mem.robot[:, 0:2] == 0)
+    assert np.allclose(mem.pred_target[1, 1].numpy(), target[0], atol=1e-6)
+    assert torch.all(mem.robot[1, :, 0:2] == 0)
+    # sampling draws only for active seeds, from each seed's own generator
+    g0, g1 = torch.Generator().manual_seed(1), torch.Generator().manual_seed(2)
+    state0 = g0.get_state()
+    batch = mem.sample(5, [g0, g1], [False, True])
+    assert torch.equal(g0.get_state(), state0)
+    assert batch["action"].shape == (2, 5) and set(batch["action"][1].tolist()) <= {2, 3, 4, 5}
 
 
 def test_checkpoint_round_trip_and_refusals(tmp_path: Path, nets):
@@ -384,7 +470,7 @@ def test_resume_refuses_a_different_config(tmp_path: Path):
     with pytest.raises(ValueError, match="different config"):
         train(TrainConfig(**dict(TINY, episodes=3, learning_rate=1e-3)), tmp_path, resume=True, progress=False)
     state = torch.load(tmp_path / "train_state.pt", weights_only=False)
-    state["q_opt"] = state.pop("optimizer")  # the layout before Q and the model shared one Adam
+    del state["format"]  # as written before the seed-batched trainer
     torch.save(state, tmp_path / "train_state.pt")
     with pytest.raises(ValueError, match="older sg_dqn_nav"):
         train(TrainConfig(**dict(TINY, episodes=6)), tmp_path, resume=True, progress=False)

@@ -23,6 +23,7 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from ..names import POLICY_NAMES
 from .executables import find_executable, package_prefix
 
 CHILDREN = ("recorder", "planner", "crowd_sim")
@@ -191,7 +192,7 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sg-dqn-nav-demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--episodes", type=int, default=20, help="number of episodes (default 20)")
-    p.add_argument("--policy", default="sg_dqn", choices=("sg_dqn", "dueling_dqn", "orca"),
+    p.add_argument("--policy", default="sg_dqn", choices=POLICY_NAMES,
                    help="planner policy (default sg_dqn, which needs the shipped model)")
     p.add_argument("--model", default=None, help="checkpoint for a learned policy (default: shipped model)")
     p.add_argument("--scenario", default="simple", choices=("simple", "complex"))

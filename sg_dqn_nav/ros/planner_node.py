@@ -52,11 +52,12 @@ from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans
                           status_to_diagnostic_array, time_to_ns, velocity_to_twist)
 from msg_adapters import topics as T
 
+from ..names import POLICY_NAMES
 from ..policies import make_policy
 from .params import Param, declare_params_or_destroy, non_negative, one_of, positive
 from .spin import run_node
 
-POLICY_CHOICES = ("sg_dqn", "dueling_dqn", "orca")
+POLICY_CHOICES = POLICY_NAMES
 CONTROL_PERIOD_S = 0.25
 """The RL time step, s (ROS time)."""
 

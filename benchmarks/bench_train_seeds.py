@@ -1,0 +1,84 @@
+"""Training throughput for S seeds in one process (seed-stacked networks), S = 1, 2, 4, 6 by default.
+
+Each configuration trains the same first EPISODES episodes per seed in a fresh process (one torch thread),
+one after the other, and reports episodes per minute per seed and for the group, with the split between
+collection and minibatch updates; the ratio to S = 1 is what transfers between machines (speeds move 3-5x
+between sessions here). Optionally the previous trainer (a git revision) runs the S = 1 case beside it.
+
+    python benchmarks/bench_train_seeds.py [--scenario simple] [--episodes 200] [--seeds-counts 1 2 4 6]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+PAPER_SEEDS = [7, 17, 27, 37, 47, 57, 67, 77]
+
+CHILD = r"""
+import json, sys, time, tempfile
+from pathlib import Path
+import torch
+torch.set_num_threads(1)
+sys.path.insert(0, sys.argv[1])
+from sg_dqn_nav.train import TrainConfig, train_seeds
+scenario, episodes, S = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
+seeds = json.loads(sys.argv[5])[:S]
+cfg = TrainConfig(scenario=scenario, episodes=episodes, val_interval=episodes, val_cases=10,
+                  target_update_episodes=min(500, episodes))
+timings = {}
+with tempfile.TemporaryDirectory() as tmp:
+    t0 = time.perf_counter()
+    train_seeds(cfg, seeds, [Path(tmp) / f"seed_{s}" for s in seeds], progress=False, timings=timings)
+    timings["total_s"] = time.perf_counter() - t0
+print("RESULT " + json.dumps(timings))
+"""
+
+
+def run(S: int, scenario: str, episodes: int) -> dict:
+    out = subprocess.run([sys.executable, "-c", CHILD, str(REPO), scenario, str(episodes), str(S),
+                          json.dumps(PAPER_SEEDS)], capture_output=True, text=True, cwd=REPO,
+                         env=dict(os.environ, OMP_NUM_THREADS="1"))
+    lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
+    if out.returncode != 0 or not lines:
+        raise SystemExit(f"S={S} failed:\n{out.stderr[-3000:]}")
+    return json.loads(lines[-1][len("RESULT "):])
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
+    parser.add_argument("--episodes", type=int, default=200, help="episodes per seed (default 200)")
+    parser.add_argument("--seeds-counts", type=int, nargs="+", default=[1, 2, 4, 6])
+    args = parser.parse_args()
+    print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; scenario "
+          f"{args.scenario}, first {args.episodes} episodes per seed, parallel_envs 4, 1 thread", flush=True)
+    rows, base = [], None
+    for S in args.seeds_counts:
+        t = run(S, args.scenario, args.episodes)
+        work = t["collect_s"] + t["update_s"]
+        per_seed = args.episodes / (t["total_s"] / 60)
+        base = base or t["total_s"] / (1 if S == 1 else S)
+        rows.append((S, t, per_seed))
+        print(f"S={S}: {t['total_s']:.1f} s total ({t['collect_s']:.1f} collection, {t['update_s']:.1f} updates, "
+              f"{t['validate_s']:.1f} validation); {per_seed:.1f} episodes/min per seed, "
+              f"{per_seed * S:.1f} for the group; updates {100 * t['update_s'] / max(work, 1e-9):.0f} % of "
+              f"collection + updates", flush=True)
+    one = next((t for S, t, _ in rows if S == 1), None)
+    if one is not None:
+        print("\n| seeds S | wall time (s) | vs one seed | episodes/min per seed | group episodes/min | "
+              "collection (s) | updates (s) |")
+        print("|---|---|---|---|---|---|---|")
+        for S, t, per_seed in rows:
+            print(f"| {S} | {t['total_s']:.1f} | {t['total_s'] / one['total_s']:.2f}x | {per_seed:.1f} | "
+                  f"{per_seed * S:.1f} | {t['collect_s']:.1f} | {t['update_s']:.1f} |")
+
+
+if __name__ == "__main__":
+    main()
