@@ -6,6 +6,7 @@ collection and minibatch updates; the ratio to S = 1 is what transfers between m
 between sessions here). Optionally the previous trainer (a git revision) runs the S = 1 case beside it.
 
     python benchmarks/bench_train_seeds.py [--scenario simple] [--episodes 200] [--seeds-counts 1 2 4 6]
+    python benchmarks/bench_train_seeds.py --updates      # one minibatch update alone, per S, interleaved
 """
 from __future__ import annotations
 
@@ -41,6 +42,48 @@ print("RESULT " + json.dumps(timings))
 """
 
 
+UPDATE_CHILD = r"""
+import json, sys, time
+import numpy as np, torch
+torch.set_num_threads(1)
+sys.path.insert(0, sys.argv[1])
+from crowd_sim_node.config import SimConfig
+from sg_dqn_nav.learners import make_learner
+from sg_dqn_nav.train import ReplayMemory, TrainConfig
+scenario, S = sys.argv[2], int(sys.argv[3])
+sim = SimConfig.for_scenario(scenario)
+learner = make_learner("sg_dqn", TrainConfig(scenario=scenario), sim, list(range(S)))
+memory = ReplayMemory(20000, sim.human_num, S)
+rng = np.random.default_rng(0)
+for s in range(S):  # 5000 random goal-frame-like transitions per seed
+    n = 5000
+    robot = np.column_stack([rng.normal(size=(n, 4)), np.full(n, 0.3), rng.normal(size=(n, 2)), np.ones(n),
+                             np.full(n, 1.57)])
+    humans = rng.normal(size=(n, sim.human_num, 5)); humans[..., 4] = 0.3
+    memory.add(robot, humans, rng.integers(0, 81, n), rng.normal(size=n), robot, humans, np.zeros(n), seed=s)
+memory.sync_target_q(learner)
+gens = [torch.Generator().manual_seed(s) for s in range(S)]
+active = torch.ones(S, dtype=torch.bool)
+def one():
+    learner.update(memory.sample(100, gens, [True] * S), active)
+for _ in range(20):
+    one()
+t0 = time.perf_counter()
+for _ in range(200):
+    one()
+print("RESULT " + json.dumps({"update_ms": (time.perf_counter() - t0) / 200 * 1e3}))
+"""
+
+
+def bench_updates(S: int, scenario: str) -> float:
+    out = subprocess.run([sys.executable, "-c", UPDATE_CHILD, str(REPO), scenario, str(S)], capture_output=True,
+                         text=True, cwd=REPO, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
+    if out.returncode != 0 or not lines:
+        raise SystemExit(f"S={S} failed:\n{out.stderr[-3000:]}")
+    return json.loads(lines[-1][len("RESULT "):])["update_ms"]
+
+
 def run(S: int, scenario: str, episodes: int) -> dict:
     out = subprocess.run([sys.executable, "-c", CHILD, str(REPO), scenario, str(episodes), str(S),
                           json.dumps(PAPER_SEEDS)], capture_output=True, text=True, cwd=REPO,
@@ -56,7 +99,21 @@ def main() -> None:
     parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
     parser.add_argument("--episodes", type=int, default=200, help="episodes per seed (default 200)")
     parser.add_argument("--seeds-counts", type=int, nargs="+", default=[1, 2, 4, 6])
+    parser.add_argument("--updates", action="store_true",
+                        help="time one minibatch update (batch 100 per seed) instead, 3 interleaved rounds, median")
     args = parser.parse_args()
+    if args.updates:
+        times: dict[int, list[float]] = {S: [] for S in args.seeds_counts}
+        for _ in range(3):
+            for S in args.seeds_counts:
+                times[S].append(bench_updates(S, args.scenario))
+        print(f"machine: {platform.machine()} cpus={os.cpu_count()}; {args.scenario}, one update, 1 thread")
+        print("| seeds S | update (ms), median of 3 | vs one seed |")
+        print("|---|---|---|")
+        one_ms = sorted(times[args.seeds_counts[0]])[1]
+        for S, ts in times.items():
+            print(f"| {S} | {sorted(ts)[1]:.2f} | {sorted(ts)[1] / one_ms:.2f}x |")
+        return
     print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; scenario "
           f"{args.scenario}, first {args.episodes} episodes per seed, parallel_envs 4, 1 thread", flush=True)
     rows, base = [], None

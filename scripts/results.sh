@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Reproduce docs/results.md: the paper's tables on test cases 0..999 for both scenarios (shipped models),
-# then the benchmarks. Writes outputs/*.json and outputs/*.txt. About 10 min on the 2-core dev machine.
+# then the benchmarks. Writes outputs/*.json and outputs/*.txt. About 25 min on the 2-core dev machine.
 set -euo pipefail
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$REPO/scripts/bootstrap.sh"
@@ -15,3 +15,5 @@ done
 python benchmarks/replay_reference.py | tee outputs/replay_reference.txt
 python benchmarks/bench_sim.py | tee outputs/bench_sim.txt
 python benchmarks/bench_planner.py --model sg_dqn_nav/models/sg_dqn_complex.pt | tee outputs/bench_planner.txt
+python benchmarks/bench_train_seeds.py --episodes 100 | tee outputs/bench_train_seeds.txt
+python benchmarks/bench_train_seeds.py --updates --seeds-counts 1 2 6 | tee outputs/bench_train_updates.txt

@@ -71,7 +71,38 @@ PAPER_ROWS = {
 }
 
 
+def _cmd_sweep_table(args: argparse.Namespace) -> int:
+    from .sweep import load_manifest, sweep_rows
+
+    manifest = load_manifest(args.sweep)
+    scenarios = [args.scenario] if getattr(args, "scenario", None) else manifest["spec"]["scenarios"]
+    cols = [("Success", "success", 3), ("Collision", "collision", 3), ("Timeout", "timeout", 3),
+            ("Nav. Time(s)", "nav_time", 2), ("Disc. Rate", "disc_rate", 3), ("Avg. Return", "avg_return", 3),
+            ("Run Time(ms)", "run_time_ms", 2)]
+    for scenario in scenarios:
+        rows = sweep_rows(manifest, scenario)
+        print(f"{scenario} scenario, test cases 0..{manifest['spec']['test_cases'] - 1}, mean +- std over seeds "
+              f"(sweep {args.sweep})")
+        header = "| Method | seeds | " + " | ".join(c[0] for c in cols) + " |"
+        print(header)
+        print("|" + "---|" * (len(cols) + 2))
+        for name, mean, std, n in rows:
+            cells = [f"{mean[k]:.{d}f} +- {std[k]:.{d}f}" if std[k] == std[k] else f"{mean[k]:.{d}f}"
+                     for _, k, d in cols]
+            print(f"| {name} | {n} | " + " | ".join(cells) + " |")
+            paper = PAPER_ROWS[scenario].get(name)
+            if paper:
+                print(f"| {name} (paper) | 6 | " + " | ".join(f"{paper[k]:.{d}f}" if k in paper else "-"
+                                                           for _, k, d in cols) + " |")
+        if not rows:
+            print("(no evaluated seed yet)")
+    return 0
+
+
 def _cmd_table(args: argparse.Namespace) -> int:
+    if args.sweep is not None:
+        return _cmd_sweep_table(args)
+    args.scenario = args.scenario or "simple"
     import torch
 
     from crowd_sim_node.metrics import format_table
@@ -116,6 +147,22 @@ def _cmd_train(args: argparse.Namespace) -> int:
     main_train(args.policy, args.scenario, args.seed, args.out, args.episodes, args.resume, overrides,
                progress=not args.no_progress, from_bags=args.from_bags, seeds=args.seeds)
     return 0
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from .sweep import SweepSpec, run_sweep
+
+    spec = SweepSpec(policies=tuple(args.policies), scenarios=tuple(args.scenarios), seeds=tuple(args.seeds),
+                     episodes=args.episodes, test_cases=args.test_cases, select_val_cases=args.select_val_cases,
+                     select_top=args.select_top, overrides=tuple(sorted(_parse_overrides(args.set).items())))
+    try:
+        run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, dashboard=args.dashboard,
+                  log=lambda msg: print(msg, flush=True))
+    except OSError as exc:  # an unreachable --scheduler
+        print(f"sg-dqn-nav sweep: error: {exc}", file=sys.stderr)
+        return 1
+    args.sweep, args.scenario = args.out, None
+    return _cmd_sweep_table(args)
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
@@ -267,12 +314,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("table", help="evaluate several policies on the same test cases and print the paper's table")
-    p.add_argument("--scenario", choices=("simple", "complex"), default="simple")
+    p.add_argument("--scenario", choices=("simple", "complex"), default=None, help="default simple")
     p.add_argument("--policies", default="orca,dueling_dqn,sg_dqn", help="comma-separated policy names")
     p.add_argument("--cases", type=_positive_int, default=1000, help="number of test cases (default 1000)")
     p.add_argument("--first-case", type=_non_negative_int, default=0, help="first test case id (default 0)")
     p.add_argument("--model", default=None, help="checkpoint for sg_dqn and dueling_dqn (default: shipped model)")
     p.add_argument("--json-dir", default=None, help="write one JSON per policy (metrics + episodes) here")
+    p.add_argument("--sweep", type=Path, default=None, metavar="SWEEP",
+                   help="print Table I/II from a `sg-dqn-nav sweep --out SWEEP` folder instead: every method's "
+                        "mean +- std over its seeds beside the paper's row (all its scenarios unless --scenario)")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
                         "--sim timeout_rule=time_limit --sim regoal_resets_velocity=false; repeatable")
@@ -303,6 +353,25 @@ def build_parser() -> argparse.ArgumentParser:
                         "--set terminal_transitions=false --set epsilon_decay_episodes=5000; repeatable")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_train)
+
+    p = sub.add_parser("sweep", help="train and test a grid of policies x scenarios x seeds on a Dask cluster")
+    p.add_argument("--policies", nargs="+", default=["sg_dqn"], choices=LEARNED_POLICIES)
+    p.add_argument("--scenarios", nargs="+", default=["simple", "complex"], choices=("simple", "complex"))
+    p.add_argument("--seeds", nargs="+", type=_non_negative_int, default=[7, 17, 27, 37, 47, 57],
+                   help="seeds of every group, trained together in one process (default: the paper's six)")
+    p.add_argument("--episodes", type=_positive_int, default=None, help="training episodes (default 10000)")
+    p.add_argument("--test-cases", type=_positive_int, default=1000, help="test cases 0..N-1 (default 1000)")
+    p.add_argument("--select-val-cases", type=_positive_int, default=1000,
+                   help="validation cases `select` re-validates the candidates on (default 1000)")
+    p.add_argument("--select-top", type=_positive_int, default=8, help="candidates `select` re-validates (default 8)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="TrainConfig override; repeatable")
+    p.add_argument("--out", required=True, type=Path, help="sweep folder: manifest.json and one folder per group")
+    p.add_argument("--scheduler", default=None, metavar="ADDR",
+                   help="join this Dask scheduler (e.g. tcp://127.0.0.1:8786) instead of starting a local cluster")
+    p.add_argument("--workers", type=_positive_int, default=None,
+                   help="local cluster: worker processes, one thread each (default: one per core)")
+    p.add_argument("--dashboard", action="store_true", help="local cluster: serve the Dask dashboard on 127.0.0.1:8787")
+    p.set_defaults(func=_cmd_sweep)
 
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
     p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")

@@ -319,6 +319,7 @@ def test_one_backward_and_seed_adam_equal_the_two_separate_torch_adam_updates():
     assert mem.target_stale[0, : mem.size[0]].all()
 
 
+@pytest.mark.filterwarnings("ignore:grad and param do not obey the gradient layout contract")
 def test_seed_adam_skips_inactive_seeds_and_counts_steps_per_seed():
     torch.manual_seed(5)
     nets = [DuelingQNetwork() for _ in range(3)]

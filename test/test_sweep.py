@@ -1,0 +1,104 @@
+"""``sg-dqn-nav sweep`` on a local Dask cluster bound to loopback, and ``table --sweep``."""
+from __future__ import annotations
+
+import json
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+TINY = ["--set", "val_interval=2", "--set", "val_cases=2", "--set", "batch_size=16", "--set", "updates_per_episode=2",
+        "--set", "parallel_envs=2", "--set", "replay_capacity=500", "--set", "target_update_episodes=2"]
+
+
+def _cli(*args, timeout=600):
+    return subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def _sweep(out: Path):
+    return _cli("sweep", "--policies", "sg_dqn", "--scenarios", "simple", "--seeds", "7", "17", "--episodes", "2",
+                "--test-cases", "3", "--select-val-cases", "2", "--select-top", "1", "--workers", "2",
+                "--out", str(out), *TINY)
+
+
+@pytest.fixture(scope="module")
+def tiny_sweep(tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep") / "s"
+    first = _sweep(out)
+    return out, first
+
+
+def test_a_tiny_sweep_trains_evaluates_and_writes_the_manifest(tiny_sweep):
+    out, proc = tiny_sweep
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    manifest = json.loads((out / "manifest.json").read_text())
+    runs = manifest["runs"]
+    assert sorted(runs) == ["sg_dqn/simple/17", "sg_dqn/simple/7"]
+    for key, run in runs.items():
+        assert run["status"] == "done", key
+        assert run["train_config"]["seed"] == int(key.split("/")[-1]) and run["train_config"]["episodes"] == 2
+        assert run["test_metrics"]["cases"] == 3 and run["train_wall_time_s"] > 0
+        assert Path(run["model"]).exists() and Path(run["result"]).exists()
+        assert (Path(run["folder"]) / "train_state.pt").exists()
+    lines = proc.stdout.splitlines()
+    assert sum(line.startswith("trained sg_dqn/simple") for line in lines) == 1
+    assert sum(line.startswith("evaluated sg_dqn/simple seed") for line in lines) == 2
+    assert any(line.startswith("| sg_dqn | 2 |") and "+-" in line for line in lines)
+
+
+def test_rerunning_the_sweep_does_no_training(tiny_sweep):
+    out, first = tiny_sweep
+    assert first.returncode == 0
+    states = {p: p.stat().st_mtime for p in out.rglob("train_state.pt")}
+    again = _sweep(out)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "trained sg_dqn/simple seeds [7, 17]" in again.stdout and "(already done)" in again.stdout
+    assert {p: p.stat().st_mtime for p in out.rglob("train_state.pt")} == states  # nothing retrained
+
+
+def test_table_from_the_sweep(tiny_sweep):
+    out, _ = tiny_sweep
+    proc = _cli("table", "--sweep", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert "simple scenario, test cases 0..2, mean +- std over seeds" in proc.stdout
+    assert "| sg_dqn (paper) | 6 | 0.996" in proc.stdout
+    missing = _cli("table", "--sweep", str(out / "nowhere"))
+    assert missing.returncode == 2 and "Traceback" not in missing.stderr and "manifest.json" in missing.stderr
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_an_unreachable_scheduler_fails_cleanly(tmp_path):
+    proc = _cli("sweep", "--seeds", "7", "--episodes", "1", "--out", str(tmp_path / "s"),
+                "--scheduler", f"tcp://127.0.0.1:{_free_port()}", timeout=120)
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr
+    assert "cannot reach the Dask scheduler" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_the_local_cluster_listens_on_loopback_only():
+    import psutil
+
+    from sg_dqn_nav.sweep import connect
+
+    client, cluster = connect(None, 2)
+    try:
+        addresses = [cluster.scheduler_address] + [w.address for w in cluster.workers.values()]
+        assert all(a.startswith("tcp://127.0.0.1:") for a in addresses), addresses
+        me = psutil.Process()
+        listening = [c.laddr for p in [me, *me.children(recursive=True)]
+                     for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+        assert len(listening) >= 5  # scheduler, its HTTP endpoint, two workers and their nannies
+        assert all(addr.ip == "127.0.0.1" for addr in listening), listening
+    finally:
+        client.close()
+        cluster.close()
