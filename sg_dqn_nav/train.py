@@ -275,134 +275,98 @@ class _SeedRun:
         self.best: dict | None = None
 
 
-def train_seeds(cfg: TrainConfig, seeds: list[int], outs: list[str | Path], resume: bool = False,
-                progress: bool = True, sim_cfg: SimConfig | None = None, prefill=None,
-                timings: dict | None = None) -> list[Path]:
-    """Train ``cfg.policy`` for every seed in ``seeds`` at once, seed ``seeds[i]`` into ``outs[i]``; returns
-    each seed's best checkpoint (``outs[i]/best.pt``).
+@dataclass
+class _Round:
+    """What one collection round gathered, per slot (seed s, episode j at slot s * P + j)."""
 
-    :param prefill: optional callable(memory) that fills the replay memories before training (bags).
-    :param timings: if given, receives the wall time (s) spent in collection, updates and validation.
-    """
-    timings = {} if timings is None else timings
-    for key in ("collect_s", "update_s", "validate_s"):
-        timings.setdefault(key, 0.0)
-    if len(seeds) != len(outs) or not seeds or len(set(seeds)) != len(seeds):
-        raise ValueError(f"need one output folder per seed and distinct seeds, got seeds {seeds} and {len(outs)} folders")
-    S, P = len(seeds), cfg.parallel_envs
-    runs = [_SeedRun(dataclasses.replace(cfg, seed=seed), Path(out)) for seed, out in zip(seeds, outs)]
-    for run in runs:
-        run.out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(cfg.threads)
-    sim_cfg = sim_cfg or SimConfig.for_scenario(cfg.scenario)
-    learner = make_learner(cfg.policy, cfg, sim_cfg, seeds)
-    memory = ReplayMemory(cfg.replay_capacity, sim_cfg.human_num, S)
-    step_discount = learner.step_discount
-    episodes_done, elapsed_before = 0, 0.0
+    rewards: list[list[float]]
+    discomfort: np.ndarray
+    outcome: np.ndarray
+    time: np.ndarray
+    epsilon: list[float]
 
-    states = [run.out / "train_state.pt" for run in runs]
-    present = [p.exists() for p in states]
-    if resume and any(present):
-        if not all(present):
-            missing = [str(p) for p, ok in zip(states, present) if not ok]
-            raise ValueError(f"--resume: the group's seeds must resume together; missing {missing}")
-        done_counts = set()
-        for s, (run, path) in enumerate(zip(runs, states)):
-            st = torch.load(path, map_location="cpu", weights_only=False)
-            if st.get("format") != TRAIN_STATE_FORMAT:
-                raise ValueError(f"--resume: {path} was written by an older sg_dqn_nav (before the seed-batched "
-                                 f"trainer); it cannot continue exactly: start a new --out folder")
-            if st["train_config"] != run.cfg.to_dict():
-                raise ValueError(f"--resume: {path} was written with a different config: {st['train_config']}")
-            learner.load_seed_state(s, st["learner"])
-            memory.load_seed_state_dict(s, st["memory"])
-            run.sample_rng.set_state(st["sample_rng"])
-            run.explore_rng.bit_generator.state = st["explore_rng"]
-            run.best, run.history, run.val_history = st["best"], st["history"], st["val_history"]
-            done_counts.add(st["episodes_done"])
-            elapsed_before = max(elapsed_before, st["elapsed"])
-        if len(done_counts) != 1:
-            raise ValueError(f"--resume: the seeds' states are at different episodes {sorted(done_counts)}")
-        episodes_done = done_counts.pop()
-    elif prefill is not None:
-        prefill(memory)
-    for run in runs:
-        write_logs(run.out, run.history, run.val_history)
-        (run.out / "config.json").write_text(json.dumps({"train": run.cfg.to_dict(), "sim": sim_cfg.to_dict(),
-                                                         "model": learner.model_cfg.to_dict()}, indent=2))
 
-    bar = None
-    if progress:
-        from tqdm import tqdm
-        bar = tqdm(total=cfg.episodes, initial=episodes_done, unit="ep", dynamic_ncols=True,
-                   desc=f"train {cfg.policy} {cfg.scenario} seeds {','.join(map(str, seeds))}")
-    log = bar.write if bar is not None else (lambda msg: print(msg, flush=True))
-    t_start = time.perf_counter()
+class SeedGroupTrainer:
+    """Algorithm 1 for S seeds at once; :meth:`run` is the loop, the other methods its steps."""
 
-    def wall_time() -> float:
-        return elapsed_before + time.perf_counter() - t_start
+    def __init__(self, cfg: TrainConfig, seeds: list[int], outs: list[str | Path], sim_cfg: SimConfig | None,
+                 progress: bool, timings: dict) -> None:
+        if len(seeds) != len(outs) or not seeds or len(set(seeds)) != len(seeds):
+            raise ValueError(f"need one output folder per seed and distinct seeds, got seeds {seeds} and {len(outs)} folders")
+        self.cfg, self.S, self.P = cfg, len(seeds), cfg.parallel_envs
+        self.runs = [_SeedRun(dataclasses.replace(cfg, seed=seed), Path(out)) for seed, out in zip(seeds, outs)]
+        for run in self.runs:
+            run.out.mkdir(parents=True, exist_ok=True)
+        torch.set_num_threads(cfg.threads)
+        self.sim_cfg = sim_cfg or SimConfig.for_scenario(cfg.scenario)
+        self.learner = make_learner(cfg.policy, cfg, self.sim_cfg, seeds)
+        self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S)
+        self.sims = BatchCrowdSim(self.sim_cfg, self.S * self.P)
+        self.episodes_done, self.elapsed_before = 0, 0.0
+        self.timings = timings
+        for key in ("collect_s", "update_s", "validate_s"):
+            timings.setdefault(key, 0.0)
+        self.bar = None
+        if progress:
+            from tqdm import tqdm
+            self.bar = tqdm(total=cfg.episodes, unit="ep", dynamic_ncols=True,
+                            desc=f"train {cfg.policy} {cfg.scenario} seeds {','.join(map(str, seeds))}")
+        self.log = self.bar.write if self.bar is not None else (lambda msg: print(msg, flush=True))
+        self.t_start = time.perf_counter()
 
-    def validate_and_checkpoint() -> None:
+    def wall_time(self) -> float:
+        return self.elapsed_before + time.perf_counter() - self.t_start
+
+    # ------------------------------------------------------------------------------- the loop
+    def run(self, resume: bool, prefill) -> list[Path]:
+        cfg = self.cfg
+        if not (resume and self.restore()):
+            if prefill is not None:
+                prefill(self.memory)
+        self.write_configs()
+        if self.episodes_done == 0:
+            self.validate_and_checkpoint()  # the untrained networks, episode 0 (reference code does the same)
+        while self.episodes_done < cfg.episodes:
+            # A round ends at the next validation point, target copy or the end, so both happen at exact counts.
+            boundary = min(cfg.episodes, (self.episodes_done // cfg.val_interval + 1) * cfg.val_interval,
+                           (self.episodes_done // cfg.target_update_episodes + 1) * cfg.target_update_episodes)
+            n = min(self.P, boundary - self.episodes_done)
+            collected = self.collect_round(n)      # n epsilon-greedy episodes per seed into its replay memory
+            losses, active = self.update_round(n)  # 50 minibatch updates per collected episode, all seeds at once
+            self.log_round(n, collected, losses, active)
+            self.episodes_done += n
+            if self.episodes_done % cfg.target_update_episodes == 0 or self.episodes_done == cfg.episodes:
+                self.learner.copy_target()
+                self.memory.invalidate_target_q()
+            if self.episodes_done % cfg.val_interval == 0 or self.episodes_done == cfg.episodes:
+                self.validate_and_checkpoint()
+        if self.bar is not None:
+            self.bar.close()
+        for run in self.runs:
+            plot_training_curves(run.out, run.history)
+        return [run.out / "best.pt" for run in self.runs]
+
+    # ------------------------------------------------------------------------------- its steps
+    def collect_round(self, n: int) -> _Round:
+        """n episodes per seed (train cases episodes_done .. + n - 1, the same for every seed), every
+        live episode of every seed stepped together, one greedy call per step."""
         t0 = time.perf_counter()
-        per_seed = validate_seeds(learner, sim_cfg, "val", list(range(cfg.val_cases)))
-        for s, (run, records) in enumerate(zip(runs, per_seed)):
-            metrics = compute_metrics(records, sim_cfg.time_limit, sim_cfg.time_step, cfg.gamma, sim_cfg.robot_v_pref)
-            metrics.pop("run_time_ms")
-            metrics["episode"] = episodes_done
-            run.val_history.append(metrics)
-            info = {"episodes": episodes_done, "seed": run.cfg.seed, "policy": cfg.policy, "val": metrics,
-                    "train_config": run.cfg.to_dict(), "wall_time_s": wall_time()}
-            q, env = learner.seed_networks(s)
-            save_checkpoint(run.out / "last.pt", q, env, sim_cfg, info)
-            # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
-            shutil.copyfile(run.out / "last.pt", run.out / f"ckpt_{episodes_done}.pt")
-            score = (metrics["success"], metrics["avg_return"])
-            if run.best is None or score > tuple(run.best["score"]):
-                run.best = {"score": list(score), "episode": episodes_done, "val": metrics}
-                save_checkpoint(run.out / "best.pt", q, env, sim_cfg, dict(info, selected_as_best=True))
-            tmp = run.out / "train_state.tmp"
-            torch.save({
-                "format": TRAIN_STATE_FORMAT, "train_config": run.cfg.to_dict(), "learner": learner.seed_state(s),
-                "memory": memory.seed_state_dict(s), "sample_rng": run.sample_rng.get_state(),
-                "explore_rng": run.explore_rng.bit_generator.state, "episodes_done": episodes_done,
-                "best": run.best, "elapsed": info["wall_time_s"], "history": run.history,
-                "val_history": run.val_history,
-            }, tmp)
-            tmp.replace(run.out / "train_state.pt")
-            write_logs(run.out, run.history, run.val_history)
-            log(f"seed {run.cfg.seed} episode {episodes_done}: val success {metrics['success']:.2f} collision "
-                f"{metrics['collision']:.2f} nav {metrics['nav_time']:.2f}s return {metrics['avg_return']:.3f}")
-        timings["validate_s"] += time.perf_counter() - t0
-
-    if episodes_done == 0:
-        validate_and_checkpoint()  # the untrained networks, episode 0 (reference code does the same)
-
-    sims = BatchCrowdSim(sim_cfg, S * P)
-    while episodes_done < cfg.episodes:
-        # A round ends at the next validation point, target copy or the end, so both happen at exact counts.
-        boundary = min(cfg.episodes, (episodes_done // cfg.val_interval + 1) * cfg.val_interval,
-                       (episodes_done // cfg.target_update_episodes + 1) * cfg.target_update_episodes)
-        n = min(P, boundary - episodes_done)
-        t_collect = time.perf_counter()
-        # ---- collect n episodes per seed (train cases episodes_done .. + n - 1, the same for every seed)
+        S, P, sims, learner, cfg = self.S, self.P, self.sims, self.learner, self.cfg
         for s in range(S):
             for j in range(n):
-                sims.reset_episode(s * P + j, "train", episodes_done + j)
-        ep_rewards: list[list[float]] = [[] for _ in range(S * P)]
-        ep_discomfort = np.zeros(S * P, dtype=np.int64)
-        ep_outcome = np.zeros(S * P, dtype=np.int64)
-        ep_time = np.zeros(S * P)
-        eps = [epsilon_at(cfg, episodes_done + j) for j in range(P)]
+                sims.reset_episode(s * P + j, "train", self.episodes_done + j)
+        got = _Round([[] for _ in range(S * P)], np.zeros(S * P, dtype=np.int64), np.zeros(S * P, dtype=np.int64),
+                     np.zeros(S * P), [epsilon_at(cfg, self.episodes_done + j) for j in range(P)])
         while not sims.done.all():
             obs = sims.observe()
             live = ~sims.done
             greedy = learner.greedy(*_goal_frame_stacks(obs.robot, obs.humans, S)).numpy()  # (S, P)
             action = np.zeros(S * P, dtype=np.int64)
-            for s, run in enumerate(runs):  # epsilon-greedy, each seed with its own stream, slots in order
+            for s, run in enumerate(self.runs):  # epsilon-greedy, each seed with its own stream, slots in order
                 for j in range(P):
                     b = s * P + j
                     if live[b]:
-                        explore = run.explore_rng.random() < eps[j]
+                        explore = run.explore_rng.random() < got.epsilon[j]
                         action[b] = run.explore_rng.integers(N_ACTIONS) if explore else greedy[s, j]
             velocity = goal_frame_to_world(learner.actions_goal[action].double().numpy(), obs.robot)
             next_obs, reward, done, info = sims.step(velocity, active=live)
@@ -410,66 +374,150 @@ def train_seeds(cfg: TrainConfig, seeds: list[int], outs: list[str | Path], resu
             keep = live if cfg.terminal_transitions else (live & ~done)
             for s in range(S):
                 k = np.flatnonzero(keep[s * P:(s + 1) * P]) + s * P
-                memory.add(obs.robot[k], obs.humans[k], action[k], reward[k], next_obs.robot[k],
-                           next_obs.humans[k], terminal[k], seed=s)
+                self.memory.add(obs.robot[k], obs.humans[k], action[k], reward[k], next_obs.robot[k],
+                                next_obs.humans[k], terminal[k], seed=s)
             for b in np.flatnonzero(live):
-                ep_rewards[b].append(float(reward[b]))
-            ep_discomfort += info.discomfort
-            ep_outcome = np.where(done, info.outcome, ep_outcome)
-            ep_time = np.where(done, info.time, ep_time)
-        t_update = time.perf_counter()
-        timings["collect_s"] += t_update - t_collect
-        # ---- the round's minibatch updates: 50 per collected episode, all seeds in one batched step each
-        active = [memory.size[s] >= cfg.batch_size for s in range(S)]
+                got.rewards[b].append(float(reward[b]))
+            got.discomfort += info.discomfort
+            got.outcome = np.where(done, info.outcome, got.outcome)
+            got.time = np.where(done, info.time, got.time)
+        self.timings["collect_s"] += time.perf_counter() - t0
+        return got
+
+    def update_round(self, n: int) -> tuple[torch.Tensor, list[bool]]:
+        """The round's minibatch updates; a seed whose memory holds less than a batch skips them (as alone).
+        Returns the losses (updates, S, 2) and which seeds updated."""
+        t0 = time.perf_counter()
+        cfg, S = self.cfg, self.S
+        active = [self.memory.size[s] >= cfg.batch_size for s in range(S)]
         losses = torch.full((cfg.updates_per_episode * n, S, 2), math.nan)
         if any(active):
-            memory.sync_target_q(learner)
+            self.memory.sync_target_q(self.learner)
             active_t = torch.tensor(active)
+            generators = [run.sample_rng for run in self.runs]
             for u in range(cfg.updates_per_episode * n):
-                batch = memory.sample(cfg.batch_size, [run.sample_rng for run in runs], active)
-                losses[u] = learner.update(batch, active_t)
+                losses[u] = self.learner.update(self.memory.sample(cfg.batch_size, generators, active), active_t)
             losses[:, ~active_t] = math.nan
-        timings["update_s"] += time.perf_counter() - t_update
-        # ---- logs, one entry per episode
-        now = wall_time()
-        for s, run in enumerate(runs):
+        self.timings["update_s"] += time.perf_counter() - t0
+        return losses, active
+
+    def log_round(self, n: int, got: _Round, losses: torch.Tensor, active: list[bool]) -> None:
+        cfg, P = self.cfg, self.P
+        step_discount = self.learner.step_discount
+        now = self.wall_time()
+        for s, run in enumerate(self.runs):
             for j in range(n):
-                b, ep = s * P + j, episodes_done + j
-                rewards = ep_rewards[b]
+                b, ep = s * P + j, self.episodes_done + j
+                rewards = got.rewards[b]
                 chunk = losses[j * cfg.updates_per_episode:(j + 1) * cfg.updates_per_episode, s]
                 run.history.append({
-                    "episode": ep + 1, "case_id": ep, "outcome": Outcome(int(ep_outcome[b])).name.lower(),
-                    "time": float(ep_time[b]), "total_reward": float(sum(rewards)),
+                    "episode": ep + 1, "case_id": ep, "outcome": Outcome(int(got.outcome[b])).name.lower(),
+                    "time": float(got.time[b]), "total_reward": float(sum(rewards)),
                     "avg_return": discounted_return_per_step(rewards, step_discount),
-                    "discomfort": int(ep_discomfort[b]) / max(1, len(rewards)),
-                    "epsilon": eps[j],
+                    "discomfort": int(got.discomfort[b]) / max(1, len(rewards)),
+                    "epsilon": got.epsilon[j],
                     "q_loss": float(chunk[:, 0].mean()) if active[s] else math.nan,
                     "model_loss": float(chunk[:, 1].mean()) if active[s] else math.nan,
                     "wall_time_s": now,
                 })
-        episodes_done += n
-        if bar is not None:
-            bar.update(n)
-            recent = [h for run in runs for h in run.history[-100:]]
-            bar.set_postfix(eps=f"{eps[n - 1]:.2f}",
-                            success=f"{sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}")
-        elif episodes_done % 100 < n or episodes_done == cfg.episodes:
-            for run in runs:
+        done = self.episodes_done + n
+        if self.bar is not None:
+            self.bar.update(n)
+            recent = [h for run in self.runs for h in run.history[-100:]]
+            self.bar.set_postfix(eps=f"{got.epsilon[n - 1]:.2f}",
+                                 success=f"{sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}")
+        elif done % 100 < n or done == cfg.episodes:
+            for run in self.runs:
                 recent = run.history[-100:]
-                log(f"seed {run.cfg.seed} episode {episodes_done}: epsilon {recent[-1]['epsilon']:.3f}, success "
-                    f"(last 100) {sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}, q_loss "
-                    f"{recent[-1]['q_loss']:.4f}, {now:.0f} s")
-        # ---- round boundary: target copy, validation, checkpoints
-        if episodes_done % cfg.target_update_episodes == 0 or episodes_done == cfg.episodes:
-            learner.copy_target()
-            memory.invalidate_target_q()
-        if episodes_done % cfg.val_interval == 0 or episodes_done == cfg.episodes:
-            validate_and_checkpoint()
-    if bar is not None:
-        bar.close()
-    for run in runs:
-        plot_training_curves(run.out, run.history)
-    return [run.out / "best.pt" for run in runs]
+                self.log(f"seed {run.cfg.seed} episode {done}: epsilon {recent[-1]['epsilon']:.3f}, success "
+                         f"(last 100) {sum(h['outcome'] == 'success' for h in recent) / len(recent):.2f}, q_loss "
+                         f"{recent[-1]['q_loss']:.4f}, {now:.0f} s")
+
+    def validate_and_checkpoint(self) -> None:
+        """Every seed on the validation cases (one batched simulator), then per seed: last.pt, ckpt_<episode>.pt,
+        best.pt if better, train_state.pt (exact resume), logs."""
+        t0 = time.perf_counter()
+        cfg, sim_cfg, learner, episodes = self.cfg, self.sim_cfg, self.learner, self.episodes_done
+        per_seed = validate_seeds(learner, sim_cfg, "val", list(range(cfg.val_cases)))
+        for s, (run, records) in enumerate(zip(self.runs, per_seed)):
+            metrics = compute_metrics(records, sim_cfg.time_limit, sim_cfg.time_step, cfg.gamma, sim_cfg.robot_v_pref)
+            metrics.pop("run_time_ms")
+            metrics["episode"] = episodes
+            run.val_history.append(metrics)
+            info = {"episodes": episodes, "seed": run.cfg.seed, "policy": cfg.policy, "val": metrics,
+                    "train_config": run.cfg.to_dict(), "wall_time_s": self.wall_time()}
+            q, env = learner.seed_networks(s)
+            save_checkpoint(run.out / "last.pt", q, env, sim_cfg, info)
+            # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
+            shutil.copyfile(run.out / "last.pt", run.out / f"ckpt_{episodes}.pt")
+            score = (metrics["success"], metrics["avg_return"])
+            if run.best is None or score > tuple(run.best["score"]):
+                run.best = {"score": list(score), "episode": episodes, "val": metrics}
+                save_checkpoint(run.out / "best.pt", q, env, sim_cfg, dict(info, selected_as_best=True))
+            tmp = run.out / "train_state.tmp"
+            torch.save({
+                "format": TRAIN_STATE_FORMAT, "train_config": run.cfg.to_dict(), "learner": learner.seed_state(s),
+                "memory": self.memory.seed_state_dict(s), "sample_rng": run.sample_rng.get_state(),
+                "explore_rng": run.explore_rng.bit_generator.state, "episodes_done": episodes,
+                "best": run.best, "elapsed": info["wall_time_s"], "history": run.history,
+                "val_history": run.val_history,
+            }, tmp)
+            tmp.replace(run.out / "train_state.pt")
+            write_logs(run.out, run.history, run.val_history)
+            self.log(f"seed {run.cfg.seed} episode {episodes}: val success {metrics['success']:.2f} collision "
+                     f"{metrics['collision']:.2f} nav {metrics['nav_time']:.2f}s return {metrics['avg_return']:.3f}")
+        self.timings["validate_s"] += time.perf_counter() - t0
+
+    def restore(self) -> bool:
+        """Resume every seed from its train_state.pt; False if there is none (a fresh start)."""
+        states = [run.out / "train_state.pt" for run in self.runs]
+        present = [p.exists() for p in states]
+        if not any(present):
+            return False
+        if not all(present):
+            missing = [str(p) for p, ok in zip(states, present) if not ok]
+            raise ValueError(f"--resume: the group's seeds must resume together; missing {missing}")
+        done_counts = set()
+        for s, (run, path) in enumerate(zip(self.runs, states)):
+            st = torch.load(path, map_location="cpu", weights_only=False)
+            if st.get("format") != TRAIN_STATE_FORMAT:
+                raise ValueError(f"--resume: {path} was written by an older sg_dqn_nav (before the seed-batched "
+                                 f"trainer); it cannot continue exactly: start a new --out folder")
+            if st["train_config"] != run.cfg.to_dict():
+                raise ValueError(f"--resume: {path} was written with a different config: {st['train_config']}")
+            self.learner.load_seed_state(s, st["learner"])
+            self.memory.load_seed_state_dict(s, st["memory"])
+            run.sample_rng.set_state(st["sample_rng"])
+            run.explore_rng.bit_generator.state = st["explore_rng"]
+            run.best, run.history, run.val_history = st["best"], st["history"], st["val_history"]
+            done_counts.add(st["episodes_done"])
+            self.elapsed_before = max(self.elapsed_before, st["elapsed"])
+        if len(done_counts) != 1:
+            raise ValueError(f"--resume: the seeds' states are at different episodes {sorted(done_counts)}")
+        self.episodes_done = done_counts.pop()
+        if self.bar is not None:
+            self.bar.update(self.episodes_done)
+        return True
+
+    def write_configs(self) -> None:
+        for run in self.runs:
+            write_logs(run.out, run.history, run.val_history)
+            (run.out / "config.json").write_text(json.dumps({"train": run.cfg.to_dict(), "sim": self.sim_cfg.to_dict(),
+                                                             "model": self.learner.model_cfg.to_dict()}, indent=2))
+
+
+def train_seeds(cfg: TrainConfig, seeds: list[int], outs: list[str | Path], resume: bool = False,
+                progress: bool = True, sim_cfg: SimConfig | None = None, prefill=None,
+                timings: dict | None = None) -> list[Path]:
+    """Train ``cfg.policy`` for every seed in ``seeds`` at once, seed ``seeds[i]`` into ``outs[i]``; returns
+    each seed's best checkpoint (``outs[i]/best.pt``).
+
+    :param resume: continue exactly from every ``outs[i]/train_state.pt`` (a fresh start if there is none).
+    :param prefill: optional callable(memory) that fills the replay memories before training (bags).
+    :param timings: if given, receives the wall time (s) spent in collection, updates and validation.
+    """
+    trainer = SeedGroupTrainer(cfg, seeds, outs, sim_cfg, progress, {} if timings is None else timings)
+    return trainer.run(resume, prefill)
 
 
 def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: bool = True,
