@@ -96,10 +96,12 @@ def pointcloud_to_humans(msg, world_frames: tuple[str, ...] = WORLD_FRAMES) -> t
             raise ValueError(f"humans PointCloud2 field {name!r} has datatype {f.datatype} x {f.count}; "
                              "expected one FLOAT32 or FLOAT64 (UINT32 for 'id')")
         formats.append(order + _DTYPES[f.datatype])
+        end = int(f.offset) + np.dtype(_DTYPES[f.datatype]).itemsize
+        if int(f.offset) < 0 or end > step:
+            raise ValueError(f"humans PointCloud2 field {name!r} (offset {f.offset}, ending at byte {end}) does not "
+                             f"fit in point_step {step}")
     dtype = np.dtype({"names": used, "formats": formats, "offsets": [int(fields[n_].offset) for n_ in used],
                       "itemsize": step})
-    if dtype.itemsize > step:
-        raise ValueError(f"humans PointCloud2 fields do not fit in point_step {step}")
     points = np.frombuffer(data[: n * step].tobytes(), dtype=dtype, count=n)
     humans = np.stack([points[name].astype(np.float64) for name in HUMAN_FIELDS], axis=-1).reshape(n, 5)
     if not np.isfinite(humans).all():

@@ -192,7 +192,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
 def _cmd_bag_metrics(args: argparse.Namespace) -> int:
     from .ros.bags import bag_metrics, format_report
 
-    groups = bag_metrics(args.folder)
+    groups = bag_metrics(args.folder, strict=args.strict)
     print(format_report(groups))
     if args.json:
         payload = [{**key, **metrics, "run_time_ms": None, "episodes": [r.to_dict() for r in records]}
@@ -385,6 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("bag-metrics", help="the paper's metrics from a folder of recorded episode bags (no ROS graph)")
     p.add_argument("folder", type=Path, help="a bag folder, or a folder of bags (the recorder's output_dir)")
+    p.add_argument("--strict", action="store_true",
+                   help="fail (exit 2) on the first bag that cannot count instead of skipping it with a warning")
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
     p.set_defaults(func=_cmd_bag_metrics)
     return parser

@@ -195,3 +195,45 @@ def test_training_prefilled_from_bags(run, tmp_path):
                       parallel_envs=2, replay_capacity=2000)
     best = train(cfg, tmp_path, progress=False, prefill=prefill_from_bags(out, SimConfig(), False))
     assert best.exists()
+
+
+def _broken_copies(run, tmp_path):
+    """The recorded bags plus a cut one, one with a garbage metadata.yaml, one that is valid YAML of another
+    shape, and a folder a killed recorder left (an .mcap, no metadata.yaml)."""
+    import shutil
+
+    out, bags, _ = run
+    folder = tmp_path / "mixed"
+    shutil.copytree(out, folder)
+    first = folder / bags[0].name
+    broken = {}
+    for name in ("cut", "garbage", "other_yaml", "killed"):
+        broken[name] = folder / f"zz_{name}"
+        shutil.copytree(first, broken[name])
+    mcap = next(broken["cut"].glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    (broken["garbage"] / "metadata.yaml").write_text("rosbag2_bagfile_information: [[[\n")
+    (broken["other_yaml"] / "metadata.yaml").write_text("hello: world\n")
+    (broken["killed"] / "metadata.yaml").unlink()
+    return folder, broken
+
+
+def test_bag_metrics_skips_bad_bags_with_their_reason_and_strict_fails(run, tmp_path, capsys):
+    out, _, records = run
+    folder, broken = _broken_copies(run, tmp_path)
+    groups = bag_metrics(folder)
+    key, got, metrics = groups[0]
+    assert key["bags"] == EPISODES and key["skipped"] == 4
+    assert [r.rewards for r in got] == [r.rewards for r in records]  # the good bags still count, exactly
+    reasons = dict(key["skipped_bags"])
+    assert "unreadable bag" in reasons[str(broken["cut"])]
+    assert "not valid YAML" in reasons[str(broken["garbage"])]
+    assert "not a rosbag2 metadata file" in reasons[str(broken["other_yaml"])]
+    assert "no metadata.yaml" in reasons[str(broken["killed"])]
+    assert cli_main(["bag-metrics", str(folder)]) == 0
+    text = capsys.readouterr().out
+    assert "skipped 4 bag(s):" in text and str(broken["cut"]) in text
+    assert cli_main(["bag-metrics", str(folder), "--strict"]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+    assert cli_main(["bag-metrics", str(broken["cut"])]) == 2  # nothing readable: a message, exit 2
+    assert "unreadable bag" in capsys.readouterr().err

@@ -126,6 +126,12 @@ def test_bad_point_clouds_say_what_is_wrong():
     msg = humans_to_pointcloud(HUMANS, 0, frame_id="base_link")
     with pytest.raises(ValueError, match="frame"):
         pointcloud_to_humans(msg)
+    # a point_step too small for the declared fields: our message, not numpy's
+    msg = humans_to_pointcloud(HUMANS, 0)
+    msg.point_step, msg.row_step = 12, 12 * len(HUMANS)
+    msg.data = msg.data[: 12 * len(HUMANS)]
+    with pytest.raises(ValueError, match=r"does not fit in point_step 12"):
+        pointcloud_to_humans(msg)
 
 
 def test_reports_round_trip_exactly():

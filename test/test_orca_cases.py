@@ -92,9 +92,7 @@ def test_orca_lone_agent_walks_to_its_goal_at_max_speed():
 
 
 def test_cli_orca_prints_the_replayed_positions():
-    if not CASES:
-        pytest.skip("no reference cases")
-    path = CASES[0]
+    path = sorted(require_reference_dir("orca_cases").glob("*.json"))[0]
     proc = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "orca", "--case", str(path), "--steps", "40"],
                           cwd=REPO, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
@@ -111,3 +109,35 @@ def test_cli_orca_reports_a_bad_case_file_without_traceback(tmp_path):
     assert proc.returncode != 0
     assert "Traceback" not in proc.stderr
     assert "nope.json" in proc.stderr
+
+
+def _good_case() -> dict:
+    return json.loads(sorted(require_reference_dir("orca_cases").glob("*.json"))[0].read_text())
+
+
+def _broken(edit):
+    case = _good_case()
+    edit(case)
+    return case
+
+
+@pytest.mark.parametrize("content, message", [
+    ([1, 2, 3], "top level is a JSON list"),
+    ({"format": "orca-case/1"}, "not an orca-case/1 file"),
+    (_broken(lambda c: c["scenario"].pop("params")), "scenario.params must be an object"),
+    (_broken(lambda c: c["scenario"]["params"].pop("time_step")), "finite numbers for \\['time_step'\\]"),
+    (_broken(lambda c: c["scenario"]["params"].update(time_step=0)), "time_step must be > 0"),
+    (_broken(lambda c: c["scenario"].update(agents=[])), "non-empty list of agents"),
+    (_broken(lambda c: c["scenario"]["agents"][1].update(goal=[1.0])), "agents\\[1\\].goal must be \\[x, y\\]"),
+    (_broken(lambda c: c["scenario"]["agents"][0].update(radius=-1)), "radius must be a positive number"),
+    (_broken(lambda c: c.update(steps="many")), "'steps' must be a non-negative integer"),
+], ids=["array", "no-scenario", "no-params", "missing-param", "zero-step", "no-agents", "bad-goal", "bad-radius",
+        "bad-steps"])
+def test_malformed_case_files_are_refused_with_the_reason(tmp_path, content, message):
+    path = tmp_path / "case.json"
+    path.write_text(json.dumps(content))
+    with pytest.raises(ValueError, match=message):
+        load_case(path)
+    proc = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "orca", "--case", str(path)],
+                          cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and "case.json" in proc.stderr

@@ -44,12 +44,22 @@ def rosbags_qos(profile):
                avoid_ros_namespace_conventions=False)
 
 
+class BadBag(ValueError):
+    """A bag that cannot be read (cut file, broken metadata.yaml, missing metadata): the message says why."""
+
+
 def custom_metadata(path: str | Path) -> dict[str, str]:
     """The ``custom_data`` of a bag's metadata.yaml (what the recorder's ``set_custom_data`` wrote)."""
     import yaml
 
-    info = yaml.safe_load((Path(path) / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    return dict(info.get("custom_data") or {})
+    meta = Path(path) / "metadata.yaml"
+    try:
+        info = yaml.safe_load(meta.read_text())["rosbag2_bagfile_information"]
+        return dict(info.get("custom_data") or {})
+    except yaml.YAMLError as exc:
+        raise BadBag(f"{meta}: not valid YAML ({str(exc).splitlines()[0]})") from None
+    except (KeyError, TypeError, AttributeError, ValueError):  # valid YAML of another shape
+        raise BadBag(f"{meta}: not a rosbag2 metadata file (no rosbag2_bagfile_information mapping)") from None
 
 
 def find_bags(folder: str | Path) -> list[Path]:
@@ -60,9 +70,16 @@ def find_bags(folder: str | Path) -> list[Path]:
     if (folder / "metadata.yaml").is_file():
         return [folder]
     bags = sorted(p.parent for p in folder.glob("*/metadata.yaml"))
-    if not bags:
+    if not bags and not unfinished_bag_folders(folder):
         raise FileNotFoundError(f"no rosbag2 bags (sub-folders with a metadata.yaml) in {folder}")
     return bags
+
+
+def unfinished_bag_folders(folder: str | Path) -> list[Path]:
+    """Sub-folders holding an .mcap but no metadata.yaml: a recorder killed while writing the bag."""
+    folder = Path(folder)
+    return sorted(p for p in folder.iterdir() if p.is_dir() and not (p / "metadata.yaml").exists()
+                  and any(p.glob("*.mcap")))
 
 
 @dataclass
@@ -106,12 +123,19 @@ class BagEpisode:
 
 def read_bag(path: str | Path, trajectory: bool = True) -> BagEpisode:
     """Read one episode bag (reports always; odometry, crowd and goal if ``trajectory``)."""
-    from rosbags.highlevel import AnyReader
+    from rosbags.highlevel import AnyReader, AnyReaderError
 
+    path = Path(path)
+    try:
+        return _read_bag(path, trajectory, AnyReader)
+    except AnyReaderError as exc:  # a cut or foreign .mcap / storage file
+        raise BadBag(f"{path}: unreadable bag ({exc})") from None
+
+
+def _read_bag(path: Path, trajectory: bool, AnyReader) -> BagEpisode:
     from msg_adapters import (EpisodeReport, StepReport, from_diagnostic_array, pointcloud_to_humans,
                               pose_stamped_to_goal, time_to_ns)
 
-    path = Path(path)
     wanted = {STEP_TOPIC, EPISODE_TOPIC} | ({ODOM_TOPIC, HUMANS_TOPIC, GOAL_TOPIC} if trajectory else set())
     episode = BagEpisode(path=path, metadata=custom_metadata(path), report=None)
     with AnyReader([path], default_typestore=typestore()) as reader:
@@ -141,18 +165,41 @@ def read_bag(path: str | Path, trajectory: bool = True) -> BagEpisode:
     return episode
 
 
-def bag_metrics(folder: str | Path) -> list[tuple[dict, list[EpisodeRecord], dict]]:
+def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, list[EpisodeRecord], dict]]:
     """The paper's metrics of every finished episode under ``folder``.
 
+    Bags that cannot count are skipped, each with its reason: an episode that did not finish (no episode
+    report), a cut or unreadable file, a broken metadata.yaml, a folder a killed recorder left without
+    metadata. ``strict`` raises :class:`BadBag` on the first of them instead.
+
     :return: one (key, records, metrics) per (policy, scenario, phase) group, where key holds those
-        three and ``bags``; incomplete bags are skipped (their count is in ``key['skipped']``).
+        three, ``bags``, ``skipped`` (their count) and ``skipped_bags`` ([(path, message naming it)]).
     """
     groups: dict[tuple, dict] = {}
-    skipped = 0
+    skipped: list[tuple[str, str]] = []
+
+    def skip(path: Path, reason: str) -> None:
+        message = reason if str(path) in reason else f"{path}: {reason}"  # always names the bag
+        if strict:
+            raise BadBag(message)
+        skipped.append((str(path), message))
+
+    for path in unfinished_bag_folders(folder) if Path(folder).is_dir() else []:
+        skip(path, "no metadata.yaml (the recorder was killed while writing it)")
     for path in find_bags(folder):
-        ep = read_bag(path, trajectory=False)
-        if ep.report is None:
-            skipped += 1
+        try:
+            ep = read_bag(path, trajectory=False)
+            if ep.report is None:
+                skip(path, "incomplete: the episode did not finish (no episode report)")
+                continue
+            record = ep.record()
+        except BadBag as exc:
+            if strict:
+                raise
+            skip(path, str(exc))
+            continue
+        except ValueError as exc:  # the bag's reports disagree with each other (ep.record)
+            skip(path, str(exc))
             continue
         r = ep.report
         key = (ep.metadata.get("policy", "unknown"), r.scenario, r.phase)
@@ -160,16 +207,17 @@ def bag_metrics(folder: str | Path) -> list[tuple[dict, list[EpisodeRecord], dic
         if g["config"] != (r.time_limit, r.time_step, r.v_pref):
             raise ValueError(f"{path}: time limit/step/v_pref {(r.time_limit, r.time_step, r.v_pref)} differ from "
                              f"{g['config']} of the other {r.scenario} bags")
-        g["records"].append(ep.record())
+        g["records"].append(record)
     if not groups:
-        raise ValueError(f"no finished episodes in {folder} ({skipped} incomplete bag(s))")
+        reasons = "; ".join(message for _, message in skipped[:3])
+        raise ValueError(f"no finished episodes in {folder} ({len(skipped)} bag(s) skipped{': ' + reasons if reasons else ''})")
     out = []
     for (policy, scenario, phase), g in sorted(groups.items()):
         time_limit, time_step, v_pref = g["config"]
         records = sorted(g["records"], key=lambda rec: rec.case_id)
         metrics = compute_metrics(records, time_limit, time_step, v_pref=v_pref)
         out.append(({"policy": policy, "scenario": scenario, "phase": phase, "bags": len(records),
-                     "skipped": skipped}, records, metrics))
+                     "skipped": len(skipped), "skipped_bags": skipped}, records, metrics))
     return out
 
 
@@ -181,5 +229,6 @@ def format_report(groups: list[tuple[dict, list[EpisodeRecord], dict]]) -> str:
                      f"({key['bags']} bags)")
         lines.append(format_table([(key["policy"], metrics)]))  # run time: N/A
     if groups and groups[0][0]["skipped"]:
-        lines.append(f"skipped {groups[0][0]['skipped']} incomplete bag(s)")
+        lines.append(f"skipped {groups[0][0]['skipped']} bag(s):")
+        lines += [f"  {message}" for _, message in groups[0][0]["skipped_bags"]]
     return "\n".join(lines)
