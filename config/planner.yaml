@@ -13,3 +13,4 @@ planner:
     goal_tolerance: 0.3         # m; zero velocity closer than this to the goal
     lockstep: false             # true: answer states only (no control timer, no watchdog zeros)
     threads: 1                  # torch intra-op threads for sg_dqn / dueling_dqn
+    require_policy: true        # exit at start-up (code 2) if the policy/model cannot be loaded

@@ -87,8 +87,32 @@ def test_stale_state_gives_zero_velocity(context):
     spin_future(executor, stop, timeout_s=5.0, what="a zero command once the state is stale")
 
 
+def test_planner_refuses_to_start_without_its_policy(context, tmp_path):
+    from sg_dqn_nav.ros.planner_node import PolicyUnavailable
+
+    with pytest.raises(PolicyUnavailable, match="no_such_model.pt"):
+        _planner(context, policy="sg_dqn", model=str(tmp_path / "no_such_model.pt"))
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    with pytest.raises(PolicyUnavailable, match="not a readable torch checkpoint"):
+        _planner(context, policy="sg_dqn", model=str(corrupt))
+
+
+def test_the_planner_executable_exits_2_with_one_line_without_its_model(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "sg_dqn_nav.ros.planner_node", "--ros-args", "-p", "policy:=sg_dqn",
+                           "-p", f"model:={tmp_path / 'missing.pt'}"], capture_output=True, text=True, timeout=120,
+                          cwd=Path(__file__).resolve().parents[1])
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "missing.pt" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
 def test_planner_without_a_policy_publishes_zero_and_says_why(context):
-    planner = _planner(context, model="no_such_model.pt", lockstep=True)  # orca takes no model: build fails
+    planner = _planner(context, model="no_such_model.pt", lockstep=True,
+                       require_policy=False)  # orca takes no model: build fails
     assert planner.policy is None and "takes no" in planner.policy_error
     probe = StateProbe(context=context)
     executor = executor_with(context, planner, probe)
@@ -200,3 +224,36 @@ def test_planner_refuses_bad_parameters(context):
 def test_config_files_hold_the_declared_defaults(node, table):
     values = yaml.safe_load((CONFIG / f"{node}.yaml").read_text())[node]["ros__parameters"]
     assert values == {p.name: p.default for p in table}
+
+
+def _moving(t) -> bool:
+    return math.hypot(t.linear.x, t.linear.y) > 0.1
+
+
+def _zero(t) -> bool:
+    return t.linear.x == 0.0 and t.linear.y == 0.0
+
+
+@pytest.mark.parametrize("stale_stamp_ns, cause", [(500_000_000, "repeated"), (250_000_000, "backwards")])
+def test_repeated_or_backwards_stamps_are_stale_zero_and_not_fresh(context, stale_stamp_ns, cause):
+    planner, probe = _planner(context, state_timeout=30.0), StateProbe(context=context)  # no watchdog zeros
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    moving = probe.next_command(_moving)
+    probe.publish_state(ROBOT, HUMANS, 500_000_000)
+    spin_future(executor, moving, what="a moving command")
+    fresh_at = planner._last_activity
+    stop = probe.next_command(_zero)
+    probe.publish_state(ROBOT, HUMANS, stale_stamp_ns)  # the robot's clock repeats or jumps back
+    spin_future(executor, stop, what=f"a zero command for the {cause} state")
+    spin_until(executor, lambda: planner.stale_messages == 2, what="both stale messages refused")
+    assert planner._last_activity == fresh_at  # the watchdog does not take them for fresh states
+    # the control timer now repeats zero, not the last moving command
+    n = len(probe.commands)
+    spin_until(executor, lambda: len(probe.commands) >= n + 2, what="two control-timer repeats")
+    assert all(_zero(t) for t in probe.commands[n:])
+    # a newer state is obeyed again
+    again = probe.next_command(_moving)
+    probe.publish_state(ROBOT, HUMANS, 750_000_000)
+    spin_future(executor, again, what="a moving command for a newer state")

@@ -21,8 +21,11 @@ When it decides (one decision per state, i.e. per 0.25 s step):
 - **On the control timer** (``lockstep: false`` only): every 0.25 s of ROS time (sim time with
   ``use_sim_time``) it answers the latest state if it has not been answered (e.g. stamps that never
   pair), or else repeats the last command.
+- **Stale states**: an ``/odom`` or ``/humans`` message whose stamp is not newer than that topic's message
+  in the last answered state, or repeats the previous one (a clock that went back, a replayed message), is not obeyed: a zero
+  Twist (lockstep: nothing) and one throttled warning naming the cause; it does not count as fresh.
 - **Watchdog** (steady wall clock, so it fires even when a dead simulator stops ``/clock``): when no
-  state has arrived for ``state_timeout`` s since the last state or command, it publishes a zero
+  new state has arrived for ``state_timeout`` s since the last state or command, it publishes a zero
   Twist (again every ``state_timeout`` s while stale). In lockstep it only logs: the simulator does
   not move without a command, and an unrequested command would be taken as the answer to the next
   state.
@@ -30,8 +33,9 @@ When it decides (one decision per state, i.e. per 0.25 s step):
 A state that arrives before any goal waits for the goal (the goal and the first state travel on
 different topics, in either order), and is answered with a zero Twist if no goal comes within
 ``state_timeout``. A zero Twist is also published when the robot is within ``goal_tolerance`` of
-the goal, when the policy could not be built, and when the input or the policy fails (the
-reason is logged, never a traceback).
+the goal, and when the input or the policy fails (the reason is logged, never a traceback). A policy
+or model that cannot be loaded ends the node at start-up with one line and exit code 2, unless
+``require_policy`` is false (then it stays up and publishes zero velocity only).
 """
 from __future__ import annotations
 
@@ -76,7 +80,13 @@ PARAMS = (
     Param("goal_tolerance", 0.3, "distance to the goal under which the command is zero, m", non_negative),
     Param("lockstep", False, "answer states only (no control timer, no watchdog zeros): for a lockstep simulator"),
     Param("threads", 1, "torch intra-op threads for the learned policies (one small decision per step)", positive),
+    Param("require_policy", True, "exit at start-up (code 2, one line) when the policy or its model cannot be "
+          "loaded: a robot must not run a planner that is not there; false = stay up, publish zero velocity"),
 )
+
+
+class PolicyUnavailable(RuntimeError):
+    """The policy (or its model) could not be built and ``require_policy`` is true."""
 
 
 def build_policy(name: str, scenario: str, model: str, planning_depth: int, planning_width: int,
@@ -111,10 +121,13 @@ class PlannerNode(Node):
                 torch.set_num_threads(p.threads)
             self.policy = build_policy(p.policy, p.scenario, p.model, p.planning_depth, p.planning_width,
                                        p.robot_radius, p.v_pref)
-        except Exception as exc:  # noqa: BLE001 - any failure to build must leave a safe node
+        except Exception as exc:  # noqa: BLE001 - any failure to build must leave a safe node (or none)
             self.policy_error = f"{type(exc).__name__}: {exc}"
-            self.get_logger().error(f"cannot build policy {p.policy!r} (model {p.model or 'shipped'!r}): "
-                                    f"{self.policy_error}; publishing zero velocity only")
+            what = f"cannot build policy {p.policy!r} (model {p.model or 'shipped'!r}): {self.policy_error}"
+            if p.require_policy:
+                self.destroy_node()
+                raise PolicyUnavailable(f"{what} (set require_policy:=false to run with zero velocity)") from None
+            self.get_logger().error(f"{what}; publishing zero velocity only")
 
         self._cmd_pub = self.create_publisher(Twist, T.CMD_VEL, T.CMD_QOS)
         self._info_pub = self.create_publisher(T.TOPICS[T.PLANNER_INFO].msg_type, T.PLANNER_INFO, T.LATCHED_QOS)
@@ -127,11 +140,14 @@ class PlannerNode(Node):
         self._odom = self._humans = None          # latest messages
         self._odom_ns = self._humans_ns = -1      # and their stamps
         self._goal: np.ndarray | None = None
-        self._answered_ns = -1                    # stamp of the last answered state
+        self._answered_ns = -1                    # stamp of the last answered state (the newer of its two)
+        self._answered_odom_ns = self._answered_humans_ns = -1  # each topic's stamp in that state
         self._last_cmd = Twist()
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_activity: int | None = None    # steady ns of the last state or command
         self._stale = False
+        self.stale_messages = 0
+        """State messages refused as stale (backwards or repeated stamps)."""
         self.create_timer(min(0.1, p.state_timeout / 2), self._on_watchdog, clock=self._wall)
         if not p.lockstep:
             self.create_timer(CONTROL_PERIOD_S, self._on_control_timer)  # node clock: sim time if use_sim_time
@@ -142,12 +158,35 @@ class PlannerNode(Node):
 
     # --------------------------------------------------------------- inputs
     def _on_odom(self, msg) -> None:
-        self._odom, self._odom_ns = msg, time_to_ns(msg.header.stamp)
+        ns = time_to_ns(msg.header.stamp)
+        if self._is_stale(T.ODOM, ns, self._odom_ns, self._answered_odom_ns):
+            return
+        self._odom, self._odom_ns = msg, ns
         self._on_state()
 
     def _on_humans(self, msg) -> None:
-        self._humans, self._humans_ns = msg, time_to_ns(msg.header.stamp)
+        ns = time_to_ns(msg.header.stamp)
+        if self._is_stale(T.HUMANS, ns, self._humans_ns, self._answered_humans_ns):
+            return
+        self._humans, self._humans_ns = msg, ns
         self._on_state()
+
+    def _is_stale(self, topic: str, ns: int, previous_ns: int, answered_ns: int) -> bool:
+        """A message no newer than this topic's message in the last answered state, or a repeat of the
+        previous one, is stale: it is not obeyed, it does not count as fresh for the watchdog, and (outside
+        lockstep) the robot stops."""
+        if ns > answered_ns and ns != previous_ns:
+            return False
+        why = "repeats the previous stamp" if ns == previous_ns else "is not newer than the last answered one"
+        self.stale_messages += 1
+        self.get_logger().warn(
+            f"stale {topic}: stamp {ns / 1e9:.3f} s {why} ({max(answered_ns, previous_ns) / 1e9:.3f} s; a clock "
+            f"that went back or a replayed message): " + ("ignored (lockstep)" if self.p.lockstep else "zero velocity"),
+            throttle_duration_sec=5.0)
+        if not self.p.lockstep and self._answered_ns >= 0:
+            self._last_cmd = Twist()  # the control timer repeats this, not the last moving command
+            self._cmd_pub.publish(self._last_cmd)
+        return True
 
     def _on_goal(self, msg) -> None:
         try:
@@ -172,6 +211,7 @@ class PlannerNode(Node):
         """Decide on the latest odometry + crowd and publish the command."""
         t0 = time.perf_counter()
         self._answered_ns = max(self._odom_ns, self._humans_ns)
+        self._answered_odom_ns, self._answered_humans_ns = self._odom_ns, self._humans_ns
         twist = self._decide()
         self._cmd_pub.publish(twist)
         self._last_cmd = twist
@@ -257,7 +297,7 @@ class PlannerNode(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return run_node("planner", PlannerNode, args)
+    return run_node("planner", PlannerNode, args, user_errors=(PolicyUnavailable,))
 
 
 if __name__ == "__main__":
