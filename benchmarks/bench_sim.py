@@ -101,8 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     print("+" + "-" * (len(header) - 2) + "+")
     for scenario in args.scenario:
         cfg = SimConfig.for_scenario(scenario)
-        runs = [("CrowdSim", lambda: bench_single(cfg, args.seconds))]
-        runs += [(f"BatchCrowdSim B={b}", lambda b=b: bench_batch(cfg, b, args.seconds)) for b in args.batch]
+        runs = [("CrowdSim", lambda cfg=cfg: bench_single(cfg, args.seconds))]
+        runs += [(f"BatchCrowdSim B={b}", lambda b=b, cfg=cfg: bench_batch(cfg, b, args.seconds)) for b in args.batch]
         for name, fn in runs:
             rate, episodes = fn()
             print(f"| {scenario:<8} | {cfg.human_num:>6} | {name:<19} | {rate:>11,.0f} | {episodes:>8} |",

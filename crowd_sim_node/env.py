@@ -349,7 +349,8 @@ class CrowdSim:
         try:
             n = len(humans)
         except TypeError:
-            raise ValueError(f"humans must be an (N, 4) array of [px, py, gx, gy], got {type(humans).__name__}") from None
+            raise ValueError(f"humans must be an (N, 4) array of [px, py, gx, gy], "
+                             f"got {type(humans).__name__}") from None
         batch = self._batch_of(n)
         batch.reset_episode_to(0, humans, seed, robot_start, robot_goal)
         return self.observe()

@@ -57,7 +57,8 @@ def _check_scenario(scenario: dict, where: str) -> None:
             if not (isinstance(v, list) and len(v) == 2 and all(_number(x) for x in v)):
                 raise ValueError(f"{where}: scenario.agents[{i}].{key} must be [x, y] (finite numbers), got {v!r}")
         if not (_number(agent.get("radius")) and agent["radius"] > 0):
-            raise ValueError(f"{where}: scenario.agents[{i}].radius must be a positive number (m), got {agent.get('radius')!r}")
+            raise ValueError(f"{where}: scenario.agents[{i}].radius must be a positive number (m), "
+                             f"got {agent.get('radius')!r}")
 
 
 def replay_case(case: dict, steps: int | None = None) -> dict:

@@ -39,7 +39,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if crowds is not None:
         print(f"{args.policy} on {args.scenario} settings, {len(crowds)} crowd(s) from {args.crowd}")
     else:
-        print(f"{args.policy} on {args.scenario}, {args.phase} cases {args.first_case}..{args.first_case + args.cases - 1}")
+        last = args.first_case + args.cases - 1
+        print(f"{args.policy} on {args.scenario}, {args.phase} cases {args.first_case}..{last}")
     print(format_table([(args.policy, metrics)]))
     if args.json:
         source = {"crowd_file": str(args.crowd)} if crowds is not None else {"phase": args.phase,
@@ -55,14 +56,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 # The paper's Table I (simple) and Table II (complex), for side-by-side printing.
 PAPER_ROWS = {
     "simple": {
-        "orca": dict(success=0.824, collision=0.176, nav_time=12.07, disc_rate=0.053, avg_return=4.476, run_time_ms=0.05),
+        "orca": dict(success=0.824, collision=0.176, nav_time=12.07, disc_rate=0.053, avg_return=4.476,
+                     run_time_ms=0.05),
         "dueling_dqn": dict(success=0.986, collision=0.013, nav_time=11.25, disc_rate=0.011, avg_return=6.120,
                             run_time_ms=2.67),
         "sg_dqn": dict(success=0.996, collision=0.004, nav_time=10.15, disc_rate=0.025, avg_return=6.507,
                        run_time_ms=10.18),
     },
     "complex": {
-        "orca": dict(success=0.769, collision=0.222, nav_time=13.88, disc_rate=0.095, avg_return=3.689, run_time_ms=0.08),
+        "orca": dict(success=0.769, collision=0.222, nav_time=13.88, disc_rate=0.095, avg_return=3.689,
+                     run_time_ms=0.08),
         "dueling_dqn": dict(success=0.950, collision=0.048, nav_time=13.66, disc_rate=0.029, avg_return=5.283,
                             run_time_ms=2.76),
         "sg_dqn": dict(success=0.992, collision=0.008, nav_time=11.71, disc_rate=0.032, avg_return=6.035,
@@ -178,7 +181,8 @@ def _cmd_select(args: argparse.Namespace) -> int:
     winner, candidates = select_checkpoint(args.run, val_cases=args.val_cases, top=args.top,
                                            min_episode=args.min_episode)
     print(f"{args.run}: the top {len(candidates)} checkpoints by their 100-case validation, "
-          f"re-validated on validation cases 0..{args.val_cases - 1} (the planner of the policy each was trained as: sg_dqn d = 1, k = 10; dueling_dqn d = 0)")
+          f"re-validated on validation cases 0..{args.val_cases - 1} (the planner of the policy each was trained "
+          f"as: sg_dqn d = 1, k = 10; dueling_dqn d = 0)")
     print(format_table([(f"episode {c.episode} (val100 {c.val100.get('success', float('nan')):.2f})", c.val)
                         for c in candidates]))
     print(f"selected: {winner.path} (episode {winner.episode})")

@@ -207,7 +207,8 @@ class QLearner:
         return torch.stack([q_l.detach(), m_l.detach()], dim=1)
 
     @torch.no_grad()
-    def target_values(self, next_robot: torch.Tensor, next_humans: torch.Tensor, next_mask: torch.Tensor) -> torch.Tensor:
+    def target_values(self, next_robot: torch.Tensor, next_humans: torch.Tensor,
+                      next_mask: torch.Tensor) -> torch.Tensor:
         """Q_target(s', .) for (S, X) successor states: (S, X, 81), what the replay memory caches."""
         return self.target_net(next_robot, next_humans, next_mask)
 

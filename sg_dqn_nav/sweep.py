@@ -192,7 +192,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
                     run = manifest["runs"][f"{policy}/{scenario}/{s}"]
                     run["status"] = "trained"
                     run["train_wall_time_s"] = result.get("wall_time_s")
-                log(f"trained {policy}/{scenario} seeds {list(spec.seeds)}: {result.get('wall_time_s', 0):.1f} s{skipped}")
+                log(f"trained {policy}/{scenario} seeds {list(spec.seeds)}: "
+                    f"{result.get('wall_time_s', 0):.1f} s{skipped}")
             else:
                 run = manifest["runs"][f"{policy}/{scenario}/{seed}"]
                 run.update(status="done", eval_wall_time_s=result["wall_time_s"], model=result["model"],

@@ -219,7 +219,8 @@ def epsilon_at(cfg: TrainConfig, episode: int) -> float:
 def make_batch_policy(planner: RolloutPlanner, actions_goal: torch.Tensor):
     """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2)."""
     def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32), torch.as_tensor(humans, dtype=torch.float32))
+        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32),
+                               torch.as_tensor(humans, dtype=torch.float32))
         a = planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
         return goal_frame_to_world(actions_goal[a].double().numpy(), robot)
     return policy
@@ -292,7 +293,8 @@ class SeedGroupTrainer:
     def __init__(self, cfg: TrainConfig, seeds: list[int], outs: list[str | Path], sim_cfg: SimConfig | None,
                  progress: bool, timings: dict) -> None:
         if len(seeds) != len(outs) or not seeds or len(set(seeds)) != len(seeds):
-            raise ValueError(f"need one output folder per seed and distinct seeds, got seeds {seeds} and {len(outs)} folders")
+            raise ValueError(f"need one output folder per seed and distinct seeds, got seeds {seeds} and "
+                             f"{len(outs)} folders")
         self.cfg, self.S, self.P = cfg, len(seeds), cfg.parallel_envs
         self.runs = [_SeedRun(dataclasses.replace(cfg, seed=seed), Path(out)) for seed, out in zip(seeds, outs)]
         for run in self.runs:

@@ -124,13 +124,13 @@ def test_straight_line_episode_succeeds_at_the_first_step_within_the_goal_radius
     # Case 21 (test, simple) lets the robot drive straight to its goal at 1 m/s untouched.
     sim = CrowdSim(SIMPLE)
     sim.reset("test", 21)
-    for k in range(1, 40):
+    for steps in range(1, 40):  # noqa: B007 (the count after the loop is the point)
         res = sim.step((0.0, 1.0))
         if res.done:
             break
     assert res.outcome == Outcome.SUCCESS
     # 7.75 m travelled: 0.25 m from the goal (7.5 m would leave 0.5 m).
-    assert k == 31 and res.time == pytest.approx(7.75)
+    assert steps == 31 and res.time == pytest.approx(7.75)
     np.testing.assert_allclose(res.observation.robot[0:2], (0.0, 3.75), atol=1e-12)
 
 
@@ -370,13 +370,13 @@ def test_reset_to_starts_from_the_given_crowd_like_a_case():
     # The same crowd steps the same way as the case (re-goals aside, which use their own stream).
     a = CrowdSim(SIMPLE)
     a.reset("test", 4)
-    for k in range(40):
+    for steps in range(40):  # noqa: B007 (the count after the loop is the point)
         ra, rb = a.step((0.0, 0.6)), sim.step((0.0, 0.6))
         np.testing.assert_array_equal(ra.observation.humans, rb.observation.humans)
         assert (ra.reward, ra.outcome) == (rb.reward, rb.outcome)
         if ra.done:
             break
-    assert k > 5
+    assert steps > 5
 
 
 def test_reset_to_takes_any_crowd_size_and_a_robot_start_and_goal():

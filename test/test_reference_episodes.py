@@ -83,7 +83,8 @@ def _replay_single(cfg: SimConfig, ep: dict) -> dict:
             assert not res.done, where
     assert res.done and res.outcome.name.lower() == ep["outcome"], ep["case"]
     assert len(ep["traj"]) == ep["steps"] and res.time == pytest.approx(ep["time"])
-    return {"worst_pos": worst_pos, "regoals": regoals, "discomfort": sum(st["info"] == "Discomfort" for st in ep["traj"])}
+    discomfort = sum(st["info"] == "Discomfort" for st in ep["traj"])
+    return {"worst_pos": worst_pos, "regoals": regoals, "discomfort": discomfort}
 
 
 @pytest.mark.parametrize("scenario", ["simple", "complex"])

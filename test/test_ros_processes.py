@@ -71,7 +71,8 @@ def test_recorder_closes_its_bag_on_sigterm(tmp_path):
             probe.create_subscription(T.TOPICS[T.STEP].msg_type, T.STEP,
                                       lambda m: steps.append(from_diagnostic_array(m, StepReport)), T.REPORT_QOS)
             spin_until(executor_with(context, probe),
-                       lambda: len(steps) >= 8 and all(any(f"first message (/{topic}," in line for line in recorder_lines)
+                       lambda: len(steps) >= 8 and all(any(f"first message (/{topic}," in line
+                                                               for line in recorder_lines)
                                                        for topic in (T.STEP, T.ODOM)),
                        timeout_s=30, what="eight simulator steps, some of them recorded")
             recorder.send_signal(signal.SIGTERM)

@@ -15,7 +15,7 @@ from torch import nn
 from crowd_sim_node.config import RewardConfig, SimConfig
 from crowd_sim_node.frames import action_table, to_goal_frame
 from sg_dqn_nav.learners import SeedAdam, model_loss, td_loss
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig, stack_seeds
+from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, stack_seeds
 from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner
 from sg_dqn_nav.selection import select_checkpoint, validate_checkpoint
 from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint, save_checkpoint
@@ -144,7 +144,7 @@ class StubModel(nn.Module):
 
 
 def hand_q_d(base: np.ndarray, c: float, d_goal: float, depth: int, k: int, reward_cfg: RewardConfig,
-             origin=np.zeros(2)) -> np.ndarray:
+             origin=(0.0, 0.0)) -> np.ndarray:
     """Eq. 12 computed by hand for a scene without humans: returns Q^depth(s, a) for all 81 actions
     (NaN outside the top-k); the robot is at ``origin`` of the goal frame of the root, goal (d_goal0, 0)."""
     q = base + c * d_goal
@@ -207,7 +207,8 @@ def test_planner_avoids_a_predicted_collision():
     human = torch.tensor([[[0.75, 0.0, -0.5, 0.0, 0.3]]])  # head-on, 0.75 m ahead
     mask = torch.ones(1, 1, dtype=torch.bool)
     greedy = PlannerConfig(depth=0)
-    assert int(RolloutPlanner(StubQ(base, 0.0), None, ACTIONS, RewardConfig(), greedy).plan(robot, human, mask)) == straight_fast
+    greedy_planner = RolloutPlanner(StubQ(base, 0.0), None, ACTIONS, RewardConfig(), greedy)
+    assert int(greedy_planner.plan(robot, human, mask)) == straight_fast
     assert int(planner.plan(robot, human, mask)[0]) != straight_fast
 
 

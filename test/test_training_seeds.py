@@ -132,7 +132,8 @@ def test_a_group_resumes_exactly(tmp_path):
         torch.save(st, out / "train_state.pt")
     train_seeds(cfg6, [7, 17], split, resume=True, progress=False)
     for a, b in zip(straight, split):
-        wa, wb = torch.load(a / "last.pt", weights_only=False)["q_net"], torch.load(b / "last.pt", weights_only=False)["q_net"]
+        wa = torch.load(a / "last.pt", weights_only=False)["q_net"]
+        wb = torch.load(b / "last.pt", weights_only=False)["q_net"]
         assert all(torch.equal(wa[k], wb[k]) for k in wa)
     # one seed's folder missing its state: refused
     (split[1] / "train_state.pt").unlink()
@@ -155,7 +156,8 @@ def test_dueling_dqn_trains_at_depth_0_through_the_same_trainer(tmp_path):
     assert all(torch.equal(initial_env[k], v) for k, v in ck.env_model.state_dict().items())
     # ... so the checkpoint serves dueling_dqn and is refused for planning
     policy = make_policy("dueling_dqn", SimConfig.for_scenario("simple"), best)
-    assert policy.predict(np.array([0, -4, 0, 0, 0.3, 0, 4, 1, 1.57]), np.zeros((2, 5)) + [1, 0, 0, 0, 0.3]).shape == (2,)
+    humans = np.zeros((2, 5)) + [1, 0, 0, 0, 0.3]
+    assert policy.predict(np.array([0, -4, 0, 0, 0.3, 0, 4, 1, 1.57]), humans).shape == (2,)
     with pytest.raises(ValueError, match="dueling_dqn"):
         make_policy("sg_dqn", SimConfig.for_scenario("simple"), best)
     winner, candidates = select_checkpoint(tmp_path, val_cases=2, top=1)

@@ -210,7 +210,8 @@ def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, li
         g["records"].append(record)
     if not groups:
         reasons = "; ".join(message for _, message in skipped[:3])
-        raise ValueError(f"no finished episodes in {folder} ({len(skipped)} bag(s) skipped{': ' + reasons if reasons else ''})")
+        detail = f": {reasons}" if reasons else ""
+        raise ValueError(f"no finished episodes in {folder} ({len(skipped)} bag(s) skipped{detail})")
     out = []
     for (policy, scenario, phase), g in sorted(groups.items()):
         time_limit, time_step, v_pref = g["config"]

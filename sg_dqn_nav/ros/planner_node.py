@@ -22,8 +22,8 @@ When it decides (one decision per state, i.e. per 0.25 s step):
   ``use_sim_time``) it answers the latest state if it has not been answered (e.g. stamps that never
   pair), or else repeats the last command.
 - **Stale states**: an ``/odom`` or ``/humans`` message whose stamp is not newer than that topic's message
-  in the last answered state, or repeats the previous one (a clock that went back, a replayed message), is not obeyed: a zero
-  Twist (lockstep: nothing) and one throttled warning naming the cause; it does not count as fresh.
+  in the last answered state, or repeats the previous one (a clock that went back, a replayed message), is
+  not obeyed: a zero Twist (lockstep: nothing) and one throttled warning naming the cause; it does not count as fresh.
 - **Watchdog** (steady wall clock, so it fires even when a dead simulator stops ``/clock``): when no
   new state has arrived for ``state_timeout`` s since the last state or command, it publishes a zero
   Twist (again every ``state_timeout`` s while stale). In lockstep it only logs: the simulator does
@@ -45,7 +45,6 @@ import sys
 import time
 
 import numpy as np
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist
 from rclpy.clock import Clock, ClockType
