@@ -26,7 +26,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sg-dqn-nav = sg_dqn_nav.cli:main",
-            "crowd_sim = crowd_sim_node.node:main",
+            "crowd_sim = sg_dqn_nav.ros.sim_node:main",
             "planner = sg_dqn_nav.ros.planner_node:main",
             "recorder = sg_dqn_nav.ros.recorder_node:main",
             "player = sg_dqn_nav.ros.player_node:main",

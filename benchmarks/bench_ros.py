@@ -149,7 +149,7 @@ def lockstep_speed_processes(episodes: int) -> dict:
 
 
 def lockstep_speed_in_process(episodes: int) -> dict:
-    from crowd_sim_node.node import CrowdSimNode
+    from sg_dqn_nav.ros.sim_node import CrowdSimNode
     from sg_dqn_nav.ros.planner_node import PlannerNode
 
     with ros_context() as (context, _):

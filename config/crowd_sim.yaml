@@ -1,4 +1,4 @@
-# crowd_sim node (crowd_sim_node/node.py): the declared defaults. Use with
+# crowd_sim node (sg_dqn_nav/ros/sim_node.py): the declared defaults. Use with
 #   crowd_sim --ros-args --params-file config/crowd_sim.yaml -p episodes:=20
 # (-p after the file overrides it). Times: s; the node itself never uses sim time (it is the clock).
 crowd_sim:

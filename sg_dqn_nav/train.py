@@ -599,7 +599,7 @@ def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes:
     outs = [Path(out) / f"seed_{s}" for s in seed_list] if group else [Path(out)]
     prefill = None
     if from_bags:
-        from .bag_training import prefill_from_bags
+        from .ros.bag_training import prefill_from_bags
 
         prefill = prefill_from_bags(from_bags, SimConfig.for_scenario(scenario), cfg.terminal_transitions)
     bests = train_seeds(cfg, seed_list, outs, resume=resume, progress=progress, prefill=prefill)

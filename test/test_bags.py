@@ -9,7 +9,7 @@ pytest.importorskip("rclpy")
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from crowd_sim_node.metrics import compute_metrics  # noqa: E402
-from crowd_sim_node.node import CrowdSimNode  # noqa: E402
+from sg_dqn_nav.ros.sim_node import CrowdSimNode  # noqa: E402
 from msg_adapters import topics as T  # noqa: E402
 from sg_dqn_nav.cli import main as cli_main  # noqa: E402
 from sg_dqn_nav.ros.bags import bag_metrics, custom_metadata, find_bags, read_bag, typestore  # noqa: E402
@@ -166,7 +166,7 @@ def test_bag_typestore_knows_every_recorded_type():
 def test_bags_rebuild_the_simulator_transitions(run):
     """Training from bags: the transitions rebuilt from the recorded episodes are the simulator's own."""
     from crowd_sim_node.env import CrowdSim
-    from sg_dqn_nav.bag_training import episode_transitions
+    from sg_dqn_nav.ros.bag_training import episode_transitions
 
     out, bags, records = run
     for path, record in zip(sorted(bags), records):
@@ -184,7 +184,7 @@ def test_bags_rebuild_the_simulator_transitions(run):
 
 
 def test_training_prefilled_from_bags(run, tmp_path):
-    from sg_dqn_nav.bag_training import prefill_from_bags
+    from sg_dqn_nav.ros.bag_training import prefill_from_bags
     from sg_dqn_nav.train import ReplayMemory, TrainConfig, train
 
     out, bags, records = run

@@ -12,7 +12,7 @@ pytest.importorskip("rclpy")
 from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
-from crowd_sim_node.node import PARAMS as SIM_PARAMS, CrowdSimNode  # noqa: E402
+from sg_dqn_nav.ros.sim_node import PARAMS as SIM_PARAMS, CrowdSimNode  # noqa: E402
 from msg_adapters import (StepReport, from_diagnostic_array, odometry_to_robot, pointcloud_to_humans,  # noqa: E402
                           time_to_ns, twist_to_velocity)
 from msg_adapters import topics as T  # noqa: E402

@@ -52,7 +52,7 @@ def _first_per_stamp(stamps: list[int]) -> list[int]:
 
 def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None) -> Transitions:
     """The transitions of one episode bag; ValueError when the bag is incomplete or inconsistent."""
-    from .ros.bags import read_bag
+    from .bags import read_bag
 
     ep = read_bag(path, trajectory=True)
     record = ep.record()  # raises if steps are missing or disagree with the episode report
@@ -89,7 +89,7 @@ def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None) -> T
 
 def transitions_from_bags(folder: str | Path, sim_cfg: SimConfig) -> Transitions:
     """All episodes of a folder of bags, concatenated; refuses bags of another crowd size."""
-    from .ros.bags import find_bags
+    from .bags import find_bags
 
     parts = []
     for path in find_bags(folder):

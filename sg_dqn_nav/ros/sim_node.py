@@ -47,12 +47,12 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped, humans_to_pointcloud,
                           ns_to_time, robot_to_odometry, to_diagnostic_array, twist_to_velocity)
 from msg_adapters import topics as T
-from sg_dqn_nav.ros.params import Param, declare_params_or_destroy, non_negative, one_of, positive
-from sg_dqn_nav.ros.spin import run_node
+from crowd_sim_node.config import PHASES, SCENARIOS, SimConfig
+from crowd_sim_node.env import CrowdSim, Observation, Outcome
+from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
 
-from .config import PHASES, SCENARIOS, SimConfig
-from .env import CrowdSim, Observation, Outcome
-from .metrics import EpisodeRecord, compute_metrics, format_table
+from .params import Param, declare_params_or_destroy, non_negative, one_of, positive
+from .spin import run_node
 
 PARAMS = (
     Param("scenario", "simple", "'simple' (5 circle-crossing humans) or 'complex' (+5 square-crossing)",
