@@ -158,6 +158,36 @@ def test_recorder_writes_the_open_episode_on_close(tmp_path):
         bag_metrics(tmp_path)
 
 
+def test_a_ctrl_c_during_a_bag_write_loses_nothing(tmp_path, monkeypatch):
+    """A KeyboardInterrupt in the middle of writing a finished episode's bag: the episode stays queued, the
+    half-written folder is only a ``.partial`` one, and close() writes the whole episode under its name."""
+    from rosbags.rosbag2 import Writer
+
+    real_write, calls = Writer.write, {"n": 0}
+
+    def interrupted_write(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 40:  # the first bag, part-way
+            raise KeyboardInterrupt
+        return real_write(self, *args, **kwargs)
+
+    monkeypatch.setattr(Writer, "write", interrupted_write)
+    with ros_context() as (context, _):
+        simulator, planner, recorder = _nodes(context, tmp_path, 1)
+        executor = executor_with(context, simulator, planner, recorder)
+        with pytest.raises(KeyboardInterrupt):
+            spin_future(executor, simulator.done, timeout_s=60, what="the episode")
+            spin_until(executor, lambda: False, timeout_s=10, what="the bag write")
+        assert [p.name for p in tmp_path.iterdir()] == ["simple_test_case0000.partial"]
+        [path] = recorder.close()  # what run_node's exit does after Ctrl-C
+        records = simulator.records
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    assert path.name == "simple_test_case0000" and sorted(p.name for p in tmp_path.iterdir()) == [path.name]
+    assert custom_metadata(path)["outcome"] in ("success", "collision", "timeout")
+    assert read_bag(path).record().rewards == records[0].rewards
+
+
 def test_bag_typestore_knows_every_recorded_type():
     for name in T.RECORDED_TOPICS:
         assert T.TOPICS[name].type_name in typestore().fielddefs
@@ -229,7 +259,7 @@ def test_bag_metrics_skips_bad_bags_with_their_reason_and_strict_fails(run, tmp_
     assert "unreadable bag" in reasons[str(broken["cut"])]
     assert "not valid YAML" in reasons[str(broken["garbage"])]
     assert "not a rosbag2 metadata file" in reasons[str(broken["other_yaml"])]
-    assert "no metadata.yaml" in reasons[str(broken["killed"])]
+    assert "unfinished bag" in reasons[str(broken["killed"])]
     assert cli_main(["bag-metrics", str(folder)]) == 0
     text = capsys.readouterr().out
     assert "skipped 4 bag(s):" in text and str(broken["cut"]) in text

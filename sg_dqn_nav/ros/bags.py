@@ -67,19 +67,23 @@ def find_bags(folder: str | Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise FileNotFoundError(f"no such folder: {folder}")
-    if (folder / "metadata.yaml").is_file():
+    if (folder / "metadata.yaml").is_file() and not folder.name.endswith(PARTIAL_SUFFIX):
         return [folder]
-    bags = sorted(p.parent for p in folder.glob("*/metadata.yaml"))
+    bags = sorted(p.parent for p in folder.glob("*/metadata.yaml") if not p.parent.name.endswith(PARTIAL_SUFFIX))
     if not bags and not unfinished_bag_folders(folder):
         raise FileNotFoundError(f"no rosbag2 bags (sub-folders with a metadata.yaml) in {folder}")
     return bags
 
 
+PARTIAL_SUFFIX = ".partial"
+"""The recorder writes a bag into ``<name>.partial/`` and renames it when complete."""
+
+
 def unfinished_bag_folders(folder: str | Path) -> list[Path]:
-    """Sub-folders holding an .mcap but no metadata.yaml: a recorder killed while writing the bag."""
+    """Bags a killed recorder left: ``*.partial`` folders, and folders with an .mcap but no metadata.yaml."""
     folder = Path(folder)
-    return sorted(p for p in folder.iterdir() if p.is_dir() and not (p / "metadata.yaml").exists()
-                  and any(p.glob("*.mcap")))
+    return sorted(p for p in folder.iterdir() if p.is_dir() and (
+        p.name.endswith(PARTIAL_SUFFIX) or (not (p / "metadata.yaml").exists() and any(p.glob("*.mcap")))))
 
 
 @dataclass
@@ -185,7 +189,7 @@ def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, li
         skipped.append((str(path), message))
 
     for path in unfinished_bag_folders(folder) if Path(folder).is_dir() else []:
-        skip(path, "no metadata.yaml (the recorder was killed while writing it)")
+        skip(path, "unfinished bag (the recorder was killed while writing it)")
     for path in find_bags(folder):
         try:
             ep = read_bag(path, trajectory=False)

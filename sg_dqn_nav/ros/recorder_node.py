@@ -22,10 +22,15 @@ rosbags ``Writer(version=9, storage_plugin=MCAP)``, readable by Jazzy's ``ros2 b
 (parameter ``policy``, else from ``/planner/info``), ``outcome`` (``incomplete`` for what was
 still open at shutdown), ``time``, ``steps``, ``recorder``.
 
-On SIGINT/SIGTERM everything received is written (incomplete episode included) before exiting 0.
+Each bag is written into ``<name>.partial/`` and renamed into place when complete, so a bag folder is
+whole or absent; an episode leaves the queue only once its bag is in place (a Ctrl-C during a write does
+not lose it). On SIGINT/SIGTERM everything received is written (incomplete episode included) before
+exiting 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
+``bag-metrics`` reports.
 """
 from __future__ import annotations
 
+import shutil
 import signal
 import sys
 from contextlib import contextmanager
@@ -43,11 +48,18 @@ from msg_adapters import EpisodeReport, StepReport, diagnostic_values, from_diag
 from msg_adapters import topics as T
 
 from .. import __version__
-from .bags import rosbags_qos, typestore
+from .bags import PARTIAL_SUFFIX, rosbags_qos, typestore
 from .params import Param, declare_params_or_destroy, positive
 from .spin import run_node
 
 RECORD_DEPTH = 1000
+
+
+def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
+    text = metadata.read_text()
+    if old not in text:
+        raise RuntimeError(f"{metadata} does not name its storage file {old}")
+    metadata.write_text(text.replace(old, new))
 
 PARAMS = (
     Param("output_dir", "bags", "folder for the bags (created if missing); one sub-folder per episode"),
@@ -206,12 +218,14 @@ class RecorderNode(Node):
             if not self._has_all(closing):
                 self._say(f"case {closing.report.case_id}: some of its step reports or states never arrived; "
                           "writing the bag without them", warn=True)
-            self._closing.pop(0)
             r = closing.report
             mine = [m for m in self._pending if m.stamp_ns <= r.end_ns]
-            self._pending = [m for m in self._pending if m.stamp_ns > r.end_ns]
+            # The episode leaves the queue only once its bag is in place: a write interrupted by Ctrl-C
+            # (KeyboardInterrupt) leaves it queued, and close() writes it again.
             self._write(mine, r.scenario, r.phase, r.case_id, {
                 "episode": str(r.episode), "outcome": r.outcome, "time": repr(r.time), "steps": str(r.steps)})
+            self._closing.pop(0)
+            self._pending = [m for m in self._pending if m.stamp_ns > r.end_ns]
             self._episodes_written += 1
 
     def close(self) -> list[Path]:
@@ -229,6 +243,9 @@ class RecorderNode(Node):
             self._pending = []
 
     def _write(self, messages: list[_Message], scenario: str, phase: str, case_id: int, extra: dict) -> None:
+        """Write one bag into ``<name>.partial/`` and rename it into place when complete, so that a bag
+        folder is either whole or absent; a ``.partial`` folder is what a kill during the write leaves
+        (``bag-metrics`` reports it)."""
         from rosbags.rosbag2 import StoragePlugin, Writer
 
         stem = f"{scenario}_{phase}_case{case_id:04d}" if case_id >= 0 else "unknown_episode"
@@ -236,7 +253,10 @@ class RecorderNode(Node):
         while path.exists():
             n += 1
             path = self.output_dir / f"{stem}_{n}"
-        writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+        partial = path.with_name(path.name + PARTIAL_SUFFIX)
+        if partial.exists():  # left by a write of this episode that was interrupted
+            shutil.rmtree(partial)
+        writer = Writer(partial, version=9, storage_plugin=StoragePlugin.MCAP)
         writer.open()
         try:
             connections = {}
@@ -251,6 +271,10 @@ class RecorderNode(Node):
                 writer.set_custom_data(key, value)
         finally:
             writer.close()
+        # rosbags names the storage file after its folder: keep the bag self-consistent after the rename
+        (partial / f"{partial.name}.mcap").rename(partial / f"{path.name}.mcap")
+        _rename_storage_in_metadata(partial / "metadata.yaml", f"{partial.name}.mcap", f"{path.name}.mcap")
+        partial.rename(path)
         self.bags.append(path)
         self._say(f"wrote {path} ({len(messages)} messages, {extra.get('outcome')})")
 
