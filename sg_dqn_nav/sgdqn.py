@@ -121,43 +121,89 @@ def trained_policy(checkpoint: Checkpoint) -> str:
 
 
 class _WorldFramePlan(torch.nn.Module):
-    """World-frame state (1, 9), (1, N, 5) -> chosen action index (1,): the goal-frame transform and the
-    whole planner as one module, so that one TorchScript trace of it runs a decision in a single call."""
+    """World-frame state (1, 9), (1, N, 5) and mask (1, N) -> chosen action index (1,): the goal-frame
+    transform and the whole planner as one module, so that one TorchScript trace of it runs a decision in
+    a single call."""
 
     def __init__(self, planner: RolloutPlanner) -> None:
         super().__init__()
         self.q_net, self.env_model = planner.q_net, planner.env_model  # registered: parameters, not constants
         self.planner = planner
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         rg, hg = to_goal_frame(robot, humans)
-        return self.planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
+        return self.planner.plan(rg, hg, mask)
 
 
-class _TracedPerCrowdSize:
-    """A TorchScript trace of a module per number of humans N. A decision on one state is a few hundred
-    small operators whose Python dispatch dominates; the trace runs them without it (d = 1: about 35 %
-    faster than tracing the two networks alone). Shape-dependent branches (k = min(width, 81), the
-    all-humans-visible adjacency) are fixed per N, which is why there is one trace per N."""
+#: Crowd sizes with a prebuilt decision trace; a crowd of N humans runs in the smallest bucket >= N, padded
+#: with masked humans (the simulator's 5 and 10 run unpadded). Larger crowds run eagerly.
+DECISION_BUCKETS = (5, 10, 20, 50)
 
-    def __init__(self, module: torch.nn.Module, max_traces: int = 64) -> None:
-        self.module, self.max_traces = module, max_traces
+
+class _TracedBuckets:
+    """TorchScript traces of the world-frame decision for a few crowd sizes ("buckets").
+
+    A decision on one state is a few hundred small operators whose Python dispatch dominates; a trace runs
+    them without it (d = 1: about 35 % faster than tracing the two networks alone). A trace fixes the
+    shapes, so a crowd of N humans is padded to the bucket size with humans masked out of every attention,
+    reward and prediction: padding changes nothing (masked scores are exactly zero after the softmax), and
+    the few traces can all be built before the first state (:meth:`warm_up`, what the planner node does), so
+    no crowd size pays a build (~1 s) when it first appears."""
+
+    def __init__(self, module: torch.nn.Module, buckets: tuple[int, ...] = DECISION_BUCKETS) -> None:
+        self.module, self.buckets = module, tuple(sorted(buckets))
         self._traces: dict[int, torch.jit.ScriptModule] = {}
+
+    def bucket(self, n: int) -> int | None:
+        return next((b for b in self.buckets if b >= n), None)
+
+    #: TorchScript's profiling executor optimises a trace during its first calls (tens of ms each).
+    PROFILING_RUNS = 3
+
+    def _trace(self, size: int) -> torch.jit.ScriptModule:
+        fn = self._traces.get(size)
+        if fn is None:
+            robot = torch.zeros(1, 9)
+            robot[0, 4], robot[0, 6], robot[0, 7] = 0.3, 4.0, 1.0
+            humans = torch.zeros(1, size, 5)
+            humans[..., 4] = 0.3
+            # One padded slot, so that the trace records the general (masked) attention path.
+            mask = torch.ones(1, size, dtype=torch.bool)
+            mask[0, -1] = False
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # the tracer warns about the shape-fixed branches, by design
+                fn = torch.jit.trace(self.module, (robot, humans, mask), check_trace=False)
+                for _ in range(self.PROFILING_RUNS):
+                    fn(robot, humans, mask)
+            self._traces[size] = fn
+        return fn
+
+    def warm_up(self, max_humans: int = DECISION_BUCKETS[-1]) -> list[int]:
+        """Build the traces for every crowd size up to ``max_humans``; returns the bucket sizes built."""
+        sizes = [b for b in self.buckets if b <= (self.bucket(max_humans) or self.buckets[-1])]
+        with torch.no_grad():
+            for size in sizes:
+                self._trace(size)
+        return sizes
+
+    @property
+    def built(self) -> tuple[int, ...]:
+        return tuple(sorted(self._traces))
 
     @torch.no_grad()
     def __call__(self, robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
         n = humans.shape[1]
-        if n == 0:
-            return self.module(robot, humans)
-        fn = self._traces.get(n)
-        if fn is None:
-            if len(self._traces) >= self.max_traces:
-                return self.module(robot, humans)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")  # the tracer warns about the shape-fixed branches, by design
-                fn = torch.jit.trace(self.module, (robot, humans), check_trace=False)
-            self._traces[n] = fn
-        return fn(robot, humans)
+        size = self.bucket(n)
+        if size is None:  # beyond the largest bucket: the eager module, unpadded
+            return self.module(robot, humans, torch.ones(1, n, dtype=torch.bool))
+        mask = torch.zeros(1, size, dtype=torch.bool)
+        mask[0, :n] = True
+        if n < size:
+            padded = torch.zeros(1, size, 5, dtype=humans.dtype)
+            padded[..., 4] = 0.3
+            padded[:, :n] = humans
+            humans = padded
+        return self._trace(size)(robot, humans, mask)
 
 
 class SGDQNPolicy:
@@ -180,7 +226,7 @@ class SGDQNPolicy:
             checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.actions_goal_frame, sim.reward,
             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
                           discount=0.9 ** (sim.time_step * sim.robot_v_pref)))
-        self._plan_world = _TracedPerCrowdSize(_WorldFramePlan(self.planner))
+        self._plan_world = _TracedBuckets(_WorldFramePlan(self.planner))
         self.name = name or ("sg_dqn" if depth > 0 else "dueling_dqn")
         self.last_action: int | None = None
 
@@ -191,6 +237,11 @@ class SGDQNPolicy:
 
     def reset(self) -> None:
         self.last_action = None
+
+    def warm_up(self, max_humans: int = DECISION_BUCKETS[-1]) -> list[int]:
+        """Prebuild the decision for every crowd size up to ``max_humans`` (a few seconds), so that no
+        decision pays a build later; returns the crowd-size buckets built."""
+        return self._plan_world.warm_up(max_humans)
 
     @torch.no_grad()
     def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:

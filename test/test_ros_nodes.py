@@ -257,3 +257,20 @@ def test_repeated_or_backwards_stamps_are_stale_zero_and_not_fresh(context, stal
     again = probe.next_command(_moving)
     probe.publish_state(ROBOT, HUMANS, 750_000_000)
     spin_future(executor, again, what="a moving command for a newer state")
+
+
+def test_the_sg_dqn_planner_starts_warm_and_a_crowd_size_change_builds_nothing(context):
+    planner, probe = _planner(context, policy="sg_dqn", lockstep=True), StateProbe(context=context)
+    traces = planner.policy._plan_world
+    assert planner.warm_buckets == [5, 10, 20, 50] and traces.built == (5, 10, 20, 50)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    rng = np.random.default_rng(0)
+    for k, n in enumerate((2, 50, 7, 0, 13, 5)):  # the crowd size changes every step
+        crowd = np.column_stack([rng.uniform(-4, 4, (n, 2)), rng.uniform(-1, 1, (n, 2)), np.full(n, 0.3)])
+        answer = probe.next_command()
+        probe.publish_state(ROBOT, crowd, (k + 1) * 250_000_000)
+        spin_future(executor, answer, what=f"the answer for {n} humans")
+    assert traces.built == (5, 10, 20, 50)  # nothing was built after start-up
+    assert len(planner.latencies_ms) == 6

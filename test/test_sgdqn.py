@@ -110,17 +110,19 @@ def test_goal_frame_makes_q_invariant_to_rotating_the_scene(nets):
 
 @pytest.mark.parametrize("depth", [0, 1, 2])
 def test_traced_predict_chooses_what_the_eager_planner_chooses(nets, depth):
-    """predict() runs one TorchScript trace per crowd size; it must decide exactly as the eager planner."""
+    """predict() runs a TorchScript trace per crowd-size bucket, the crowd padded with masked humans (N = 5
+    and 10 unpadded, N > 50 eagerly); it must decide exactly as the eager planner on the unpadded crowd."""
     q_net, env_model = nets
     ck = type("Ck", (), {"q_net": q_net, "env_model": env_model, "sim_config": SimConfig()})
     policy = SGDQNPolicy(ck, depth=depth, width=10)
     eager = RolloutPlanner(q_net, env_model, ACTIONS, RewardConfig(), PlannerConfig(depth=depth, width=10))
     rng = np.random.default_rng(depth)
-    for n in (0, 1, 4, 10):
-        for _ in range(20):
+    for n in (0, 1, 4, 5, 7, 10, 13, 50, 53):
+        for _ in range(8 if n > 10 else 20):
             robot, humans = random_world_state(rng, n)
             policy.predict(robot, humans)
-            assert policy.last_action == int(eager.plan(*as_batch(robot, humans))[0])
+            assert policy.last_action == int(eager.plan(*as_batch(robot, humans))[0]), n
+    assert policy._plan_world.built == (5, 10, 20, 50)
 
 
 class StubQ(nn.Module):

@@ -63,6 +63,8 @@ from .spin import run_node
 POLICY_CHOICES = POLICY_NAMES
 CONTROL_PERIOD_S = 0.25
 """The RL time step, s (ROS time)."""
+MAX_WARM_HUMANS = 50
+"""Crowd sizes 0..this are answered by prebuilt decisions from the first state on (larger ones run eagerly)."""
 
 PARAMS = (
     Param("policy", "sg_dqn", "policy: 'sg_dqn' (graph attention + planning), 'dueling_dqn' (d = 0) or 'orca'",
@@ -113,6 +115,8 @@ class PlannerNode(Node):
         """Wall time from the arrival of the completing state message to the publish, per decision."""
         self.policy = None
         self.policy_error = ""
+        self.warm_buckets: list[int] = []
+        """Crowd-size buckets whose decision was prebuilt at start-up (learned policies)."""
         try:
             if p.policy != "orca":
                 import torch
@@ -120,6 +124,12 @@ class PlannerNode(Node):
                 torch.set_num_threads(p.threads)
             self.policy = build_policy(p.policy, p.scenario, p.model, p.planning_depth, p.planning_width,
                                        p.robot_radius, p.v_pref)
+            warm_up = getattr(self.policy, "warm_up", None)
+            if warm_up is not None:  # every decision path built before "ready": no crowd size pays a build
+                t0 = time.perf_counter()
+                self.warm_buckets = warm_up(MAX_WARM_HUMANS)
+                self.get_logger().info(f"decisions for 0..{MAX_WARM_HUMANS} humans prebuilt "
+                                       f"(buckets {self.warm_buckets}) in {time.perf_counter() - t0:.2f} s")
         except Exception as exc:  # noqa: BLE001 - any failure to build must leave a safe node (or none)
             self.policy_error = f"{type(exc).__name__}: {exc}"
             what = f"cannot build policy {p.policy!r} (model {p.model or 'shipped'!r}): {self.policy_error}"
