@@ -90,10 +90,13 @@ def test_recorder_closes_its_bag_on_sigterm(tmp_path):
                     proc.kill()
                     proc.communicate()
     [bag] = find_bags(tmp_path)
-    assert custom_metadata(bag)["outcome"] == "incomplete"
     ep = read_bag(bag)
+    # The episode was still running (a queued step or two drained after the signal may have ended it):
+    # every step up to the last recorded one is there, and a finished episode is a complete bag.
     assert len(ep.steps) >= 1 and [s.step for s in ep.steps] == list(range(1, len(ep.steps) + 1))
     assert len(ep.robot_xy) >= len(ep.steps)
+    if custom_metadata(bag)["outcome"] != "incomplete":
+        assert ep.record().rewards == [s.reward for s in ep.steps]
 
 
 @pytest.mark.parametrize("exe,params", [("crowd_sim", ["scenario:=crowded"]), ("planner", ["policy:=sarl"]),

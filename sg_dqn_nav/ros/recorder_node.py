@@ -24,8 +24,8 @@ still open at shutdown), ``time``, ``steps``, ``recorder``.
 
 Each bag is written into ``<name>.partial/`` and renamed into place when complete, so a bag folder is
 whole or absent; an episode leaves the queue only once its bag is in place (a Ctrl-C during a write does
-not lose it). On SIGINT/SIGTERM everything received is written (incomplete episode included) before
-exiting 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
+not lose it). On SIGINT/SIGTERM the recorder first takes what the middleware still holds (until a 20 ms wait brings
+nothing, at most 1 s), then writes everything received (incomplete episode included) and exits 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
 ``bag-metrics`` reports.
 """
 from __future__ import annotations
@@ -113,6 +113,7 @@ class RecorderNode(Node):
         self._pending: list[_Message] = []
         self._closing: list[_Closing] = []
         self._seq = 0
+        self._received = 0
         self._clock_ns: int | None = None
         self._last_raw: dict[str, bytes] = {}  # the last message per topic, to drop resends
         self._episodes_written = 0
@@ -136,6 +137,7 @@ class RecorderNode(Node):
 
     # ------------------------------------------------------------ receiving
     def _on_message(self, name: str, resolved: str, qos: QoSProfile, raw: bytes) -> None:
+        self._received += 1
         spec = T.TOPICS[name]
         try:
             stamp = stamp_from_cdr(raw, spec.type_name)
@@ -179,6 +181,11 @@ class RecorderNode(Node):
 
     def _on_timer(self) -> None:
         self._finalize()
+
+    @property
+    def messages_received(self) -> int:
+        """Messages taken from the middleware so far (resends included)."""
+        return self._received
 
     @property
     def episodes_received(self) -> int:
@@ -287,8 +294,13 @@ class RecorderNode(Node):
             print(f"[{'WARN' if warn else 'INFO'}] [recorder]: {line}", file=sys.stderr)
 
 
+DRAIN_S = 1.0
+"""At SIGINT/SIGTERM: take the queued messages (until a 20 ms wait brings nothing), at most this long."""
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node("recorder", RecorderNode, args, on_exit=lambda node: node.close())
+    return run_node("recorder", RecorderNode, args, on_exit=lambda node: node.close(),
+                    drain=(lambda node: node.messages_received, DRAIN_S))
 
 
 if __name__ == "__main__":

@@ -7,12 +7,16 @@ every ``main`` must still exit 0.
 """
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+import time
 from typing import Callable
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
@@ -34,17 +38,66 @@ def spin(node: Node, until: Future | None = None) -> None:
         raise ExternalShutdownException() from None
 
 
+def _spin_then_drain(node: Node, received: Callable[[Node], int], drain_s: float, quiet_s: float = 0.02) -> None:
+    """Spin until SIGINT/SIGTERM, then take what the middleware still holds: until a wait of ``quiet_s``
+    brings nothing new (or ``drain_s`` passed, for a publisher that never pauses). The signals only set a
+    flag (rclpy's own handlers are off, so the context stays valid while draining)."""
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
+    executor = SingleThreadedExecutor(context=node.context)
+    executor.add_node(node)
+    try:
+        while not stop.is_set() and node.context.ok():
+            executor.spin_once(timeout_sec=0.1)
+        start = time.monotonic()
+        while node.context.ok() and time.monotonic() - start < drain_s:
+            count = received(node)
+            executor.spin_once(timeout_sec=quiet_s)
+            if received(node) == count:
+                break  # the queues are empty
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = None,
              until: Callable[[Node], Future] | None = None, on_done: Callable[[Node], int] | None = None,
-             on_exit: Callable[[Node], None] | None = None, user_errors: tuple[type[Exception], ...] = ()) -> int:
+             on_exit: Callable[[Node], None] | None = None, user_errors: tuple[type[Exception], ...] = (),
+             drain: tuple[Callable[[Node], int], float] | None = None) -> int:
     """The Jazzy ``main`` shape shared by every executable: init, build, spin, exit 0 on Ctrl-C/SIGTERM.
 
     :param until: the future that ends the spin (default: spin until shutdown).
     :param on_done: after a spin that ended by itself, returns the exit code.
     :param on_exit: always run before the node is destroyed (e.g. close a bag).
     :param user_errors: exceptions reported as one line with exit code 2, like an invalid parameter.
+    :param drain: (messages received so far, seconds): on SIGINT/SIGTERM keep taking messages until it stops
+        changing (at most that long) before ``on_exit`` (the recorder: nothing DDS still holds is lost).
     :return: the process exit code.
     """
+    if drain is not None:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        code = 0
+        try:
+            node = make_node()
+            _spin_then_drain(node, *drain)
+        except KeyboardInterrupt:  # a signal that came before our handlers were installed
+            pass
+        except ParameterException as exc:
+            print(f"{name}: invalid parameter: {exc}", file=sys.stderr)
+            code = 2
+        except user_errors as exc:
+            print(f"{name}: {exc}", file=sys.stderr)
+            code = 2
+        finally:
+            if node is not None:
+                if on_exit is not None:
+                    on_exit(node)
+                node.destroy_node()
+            rclpy.try_shutdown()
+        return code
     rclpy.init(args=args)
     node = None
     code = 0
