@@ -24,8 +24,9 @@ still open at shutdown), ``time``, ``steps``, ``recorder``.
 
 Each bag is written into ``<name>.partial/`` and renamed into place when complete, so a bag folder is
 whole or absent; an episode leaves the queue only once its bag is in place (a Ctrl-C during a write does
-not lose it). On SIGINT/SIGTERM the recorder first takes what the middleware still holds (until a 20 ms wait brings
-nothing, at most 1 s), then writes everything received (incomplete episode included) and exits 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
+not lose it). On SIGINT/SIGTERM the recorder first takes what the middleware still holds (until a 20 ms
+wait brings nothing, at most 1 s), then writes everything received (incomplete episode included) and
+exits 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
 ``bag-metrics`` reports.
 """
 from __future__ import annotations
