@@ -114,3 +114,64 @@ def test_nodes_report_bad_parameters_and_exit_2(exe, params):
 
 if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-v"]))
+
+
+def test_a_killed_recorder_loses_at_most_the_episode_in_progress(tmp_path):
+    """SIGKILL of the recorder process after its first episode's bag was written, in the middle of the
+    second episode: the first bag is complete and readable with rosbags and with the mcap reader; nothing
+    of the second is taken for a bag (at most a folder that bag-metrics reports as unfinished)."""
+    from mcap.reader import make_reader
+
+    from sg_dqn_nav.ros.bags import bag_metrics
+
+    with ros_context() as (context, domain):
+        env = _env(domain)
+        recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
+                                     f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
+                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        recorder_lines: list[str] = []
+        reader = threading.Thread(target=lambda: recorder_lines.extend(recorder.stdout), daemon=True)
+        reader.start()
+        planner = subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
+                                    "lockstep:=true", "-p", "use_sim_time:=true"],
+                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        from rclpy.node import Node
+
+        probe = Node("kill_probe", context=context)
+        probe_steps = []
+        probe.create_subscription(T.TOPICS[T.STEP].msg_type, T.STEP,
+                                  lambda m: probe_steps.append(from_diagnostic_array(m, StepReport)), T.REPORT_QOS)
+        for name in (T.ODOM, T.HUMANS):  # the simulator also waits for this probe (3 subscribers)
+            probe.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
+        # Many episodes, so that the simulator is still running when the recorder is killed.
+        sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
+                                "-p", "wait_for_subscribers:=3", "-p", "episodes:=100"],
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            # the first bag is in place and the second episode is under way
+            spin_until(executor_with(context, probe),
+                       lambda: any("wrote " in line for line in recorder_lines)
+                       and any(s.case_id >= 1 and s.step >= 3 for s in probe_steps),
+                       timeout_s=60, what="a written bag and the next episode running")
+            recorder.kill()
+            recorder.wait(timeout=15)
+        finally:
+            for proc in (sim, planner, recorder):
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGINT)
+                    try:
+                        proc.communicate(timeout=15)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+                        proc.communicate()
+    bags = find_bags(tmp_path)
+    assert [custom_metadata(b)["case_id"] for b in bags][:1] == ["0"]
+    first = read_bag(bags[0])
+    assert first.record().case_id == 0 and len(first.steps) == first.report.steps  # complete
+    mcap_file = next(bags[0].glob("*.mcap"))
+    with open(mcap_file, "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == sum(first.counts.values())
+    groups = bag_metrics(tmp_path)
+    assert groups[0][0]["bags"] == len(bags) and all(b.name.startswith("simple_test_case") for b in bags)
+    for _, message in groups[0][0]["skipped_bags"]:
+        assert "unfinished bag" in message  # only what a kill mid-write leaves
