@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from .names import LEARNED_POLICIES
+from .names import LEARNED_POLICIES, POLICY_NAMES
 
 
 def _cmd_orca(args: argparse.Namespace) -> int:
@@ -166,6 +166,23 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         return 1
     args.sweep, args.scenario = args.out, None
     return _cmd_sweep_table(args)
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from .render import frames_from_bag, frames_from_policy, write
+
+    if (args.bag is None) == (args.policy is None):
+        raise ValueError("give either --bag DIR or --policy P (with --scenario and --case)")
+    if args.bag is not None:
+        frames = frames_from_bag(args.bag)
+        scenario = frames.title.split(" on ")[1].split(",")[0] if " on " in frames.title else "simple"
+        scenario = scenario if scenario in ("simple", "complex") else "simple"
+    else:
+        frames = frames_from_policy(args.policy, args.scenario, args.phase, args.case, args.model)
+        scenario = args.scenario
+    out = write(frames, args.out, scenario, step=args.step, fps=args.fps)
+    print(f"wrote {out} ({len(frames.states)} states, {frames.outcome})")
+    return 0
 
 
 def _cmd_select(args: argparse.Namespace) -> int:
@@ -376,6 +393,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="local cluster: worker processes, one thread each (default: one per core)")
     p.add_argument("--dashboard", action="store_true", help="local cluster: serve the Dask dashboard on 127.0.0.1:8787")
     p.set_defaults(func=_cmd_sweep)
+
+    p = sub.add_parser("render", help="draw one episode as a GIF (or one step as a PNG), from a bag or a policy")
+    p.add_argument("--bag", type=Path, default=None, help="an episode bag folder (recorded by the recorder)")
+    p.add_argument("--policy", default=None, choices=POLICY_NAMES, help="simulate this policy instead")
+    p.add_argument("--scenario", choices=("simple", "complex"), default="simple")
+    p.add_argument("--phase", choices=("test", "val", "train"), default="test")
+    p.add_argument("--case", type=_non_negative_int, default=0, help="case id (default 0)")
+    p.add_argument("--model", default=None, help="checkpoint for learned policies (default: shipped model)")
+    p.add_argument("--out", required=True, type=Path, help="FILE.gif (animation) or FILE.png (one step)")
+    p.add_argument("--step", type=_non_negative_int, default=None, help="PNG: the step to draw (default: last)")
+    p.add_argument("--fps", type=float, default=4.0, help="GIF frames per second (default 4 = real time)")
+    p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
     p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")

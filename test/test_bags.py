@@ -267,3 +267,16 @@ def test_bag_metrics_skips_bad_bags_with_their_reason_and_strict_fails(run, tmp_
     assert "Traceback" not in capsys.readouterr().err
     assert cli_main(["bag-metrics", str(broken["cut"])]) == 2  # nothing readable: a message, exit 2
     assert "unreadable bag" in capsys.readouterr().err
+
+
+def test_a_recorded_episode_renders_from_its_bag(run, tmp_path):
+    from PIL import Image
+
+    from sg_dqn_nav.render import frames_from_bag, write
+
+    _, bags, records = run
+    frames = frames_from_bag(bags[0])
+    assert frames.outcome == records[0].outcome and len(frames.states) >= len(records[0].rewards)
+    out = write(frames, tmp_path / "bag.gif", "simple")
+    with Image.open(out) as gif:
+        assert gif.n_frames == len(frames.states)

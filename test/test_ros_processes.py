@@ -45,6 +45,7 @@ def test_demo_runs_episodes_in_three_processes(tmp_path):
     assert [custom_metadata(b)["case_id"] for b in bags] == ["0", "1"]
     assert all(read_bag(b, trajectory=False).record() for b in bags)  # complete: every step report
     assert (tmp_path / "trajectories.png").stat().st_size > 10_000
+    assert (tmp_path / "simple_test_case0000.gif").stat().st_size > 10_000  # the first episode, animated
     for name in ("crowd_sim", "planner", "recorder"):
         assert "Traceback" not in (tmp_path / "logs" / f"{name}.log").read_text()
 

@@ -183,6 +183,11 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
     (out / "metrics.json").write_text(json.dumps([{**key, **metrics, "run_time_ms": None}  # N/A from bags
                                                   for key, _, metrics in groups], indent=1))
     print(f"figure: {figure}")
+    from ..render import frames_from_bag, write
+
+    first = find_bags(bags)[0]
+    gif = write(frames_from_bag(first), out / f"{first.name}.gif", args.scenario)
+    print(f"animation of the first episode: {gif}")
     complete = finished == args.episodes
     if not complete and not interrupted:
         print(f"demo: only {finished} of {args.episodes} episodes finished", file=sys.stderr)
