@@ -185,6 +185,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_figures(args: argparse.Namespace) -> int:
+    from .figures import make_figures
+
+    for path in make_figures(args.out, args.scenario, args.case, args.attention_step, args.runs):
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_select(args: argparse.Namespace) -> int:
     import shutil
 
@@ -405,6 +413,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--step", type=_non_negative_int, default=None, help="PNG: the step to draw (default: last)")
     p.add_argument("--fps", type=float, default=4.0, help="GIF frames per second (default 4 = real time)")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("figures", help="regenerate the paper-style figures (Fig. 5 trajectories, Fig. 6 attention, "
+                                       "Fig. 4 training curves from --runs)")
+    p.add_argument("--out", type=Path, default=Path("docs/figures"), help="folder (default docs/figures)")
+    p.add_argument("--scenario", choices=("simple", "complex"), default="complex")
+    p.add_argument("--case", type=_non_negative_int, default=3, help="the test case of Fig. 5 and 6 (default 3)")
+    p.add_argument("--attention-step", type=_non_negative_int, default=20,
+                   help="the decision (step) of Fig. 6 (default 20, i.e. t = 5 s)")
+    p.add_argument("--runs", nargs="*", default=[], help="training run folders for Fig. 4 curves")
+    p.set_defaults(func=_cmd_figures)
 
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
     p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")

@@ -39,3 +39,26 @@ def test_bad_render_requests_exit_2_with_a_message(args, message, tmp_path, caps
     monkeypatch.chdir(tmp_path)
     assert cli_main(args) == 2
     assert message in capsys.readouterr().err
+
+
+def test_the_paper_figures_are_regenerated(tmp_path):
+    import csv
+
+    from sg_dqn_nav.figures import make_figures
+
+    run = tmp_path / "run"
+    run.mkdir()
+    rows = [{"episode": k, "case_id": k - 1, "outcome": "success" if k % 3 else "collision", "time": 10.0 + k % 4,
+             "total_reward": float(k), "avg_return": k / 10, "discomfort": 0.01, "epsilon": 0.5, "q_loss": 0.1,
+             "model_loss": 0.2, "wall_time_s": float(k)} for k in range(1, 31)]
+    with open(run / "train_log.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    paths = make_figures(tmp_path / "figs", scenario="simple", case=2, attention_step=4, runs=[str(run)])
+    names = sorted(p.name for p in paths)
+    assert names == ["fig5_trajectories_simple_case2.png", "fig6_attention_simple_case2_t4.png",
+                     "training_curves_run.png"]
+    for p in paths:
+        with Image.open(p) as image:
+            assert image.size[0] >= 400 and len(np.unique(np.asarray(image.convert("RGB")).reshape(-1, 3), axis=0)) > 10

@@ -1,0 +1,100 @@
+"""``sg-dqn-nav figures``: the paper's figures, regenerated from the shipped models.
+
+- Fig. 5: the trajectories of ORCA, dueling DQN and SG-DQN on the same test case, positions stamped with the
+  time every ``stamp_every_s`` seconds (``fig5_trajectories_<scenario>_case<N>.png``).
+- Fig. 6: the attention weights of one SG-DQN decision, humans coloured by weight
+  (``fig6_attention_<scenario>_case<N>_t<step>.png``).
+- Fig. 4 (training curves) from training runs' logs, when ``runs`` are given (``training_curves_<run>.png``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from crowd_sim_node.config import SimConfig
+
+FIG5_POLICIES = ("orca", "dueling_dqn", "sg_dqn")
+
+
+def fig5_trajectories(scenario: str, case: int, out: Path, stamp_every_s: float = 3.0) -> Path:
+    """Three panels, one per policy: robot (thick) and human trails, a time stamp every few seconds."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .render import frames_from_policy
+
+    cfg = SimConfig.for_scenario(scenario)
+    fig, axes = plt.subplots(1, len(FIG5_POLICIES), figsize=(5 * len(FIG5_POLICIES), 5.8))
+    every = max(1, int(round(stamp_every_s / cfg.time_step)))
+    lim = max(cfg.circle_radius + 1.5, cfg.square_width / 2 + 1.0)
+    for ax, name in zip(axes, FIG5_POLICIES):
+        frames = frames_from_policy(name, scenario, "test", case)
+        robot = np.array([s.robot[0:2] for s in frames.states])
+        humans = np.array([s.humans[:, 0:2] for s in frames.states])  # (T, N, 2)
+        colors = plt.cm.tab10(np.arange(humans.shape[1]) % 10)
+        for i in range(humans.shape[1]):
+            ax.plot(humans[:, i, 0], humans[:, i, 1], color=colors[i], lw=1, alpha=0.7)
+        ax.plot(robot[:, 0], robot[:, 1], color="goldenrod", lw=2.5)
+        for t in range(0, len(frames.states), every):
+            label = f"{t * cfg.time_step:.0f}"
+            ax.add_patch(plt.Circle(robot[t], cfg.robot_radius, color="gold", alpha=0.9))
+            ax.annotate(label, robot[t], ha="center", va="center", fontsize=7)
+            for i in range(humans.shape[1]):
+                ax.add_patch(plt.Circle(humans[t, i], cfg.human_radius, fill=False, color=colors[i], lw=1))
+                ax.annotate(label, humans[t, i], ha="center", va="center", fontsize=6, color=colors[i])
+        ax.plot(*frames.states[0].robot[5:7], marker="*", color="red", ms=14)
+        end = len(frames.states) - 1
+        ax.set_title(f"{name}: {frames.outcome} at {end * cfg.time_step:.2f} s", fontsize=10)
+        ax.set_xlim(-lim, lim)
+        ax.set_ylim(-lim, lim)
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+    axes[0].set_ylabel("y (m)")
+    fig.suptitle(f"{scenario} scenario, test case {case}: positions every {stamp_every_s:g} s (numbers: time, s)")
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    path = out / f"fig5_trajectories_{scenario}_case{case}.png"
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def fig6_attention(scenario: str, case: int, step: int, out: Path) -> Path:
+    """One SG-DQN decision (test case ``case``, step ``step``) with the humans coloured by attention."""
+    from PIL import Image
+
+    from .render import draw, frames_from_policy
+
+    frames = frames_from_policy("sg_dqn", scenario, "test", case)
+    step = min(step, len(frames.states) - 1)
+    path = out / f"fig6_attention_{scenario}_case{case}_t{step}.png"
+    Image.fromarray(draw(frames, step, SimConfig.for_scenario(scenario))).save(path)
+    return path
+
+
+def training_curves(run: Path, out: Path) -> Path:
+    """Fig. 4 from a training run's ``train_log.csv``."""
+    import csv
+
+    from .train import plot_training_curves
+
+    log = Path(run) / "train_log.csv"
+    if not log.exists():
+        raise FileNotFoundError(f"{log} does not exist (a `sg-dqn-nav train --out` folder holds it)")
+    with open(log) as f:
+        history = [{k: (v if k == "outcome" else float(v)) for k, v in row.items()} for row in csv.DictReader(f)]
+    made = plot_training_curves(out, history)
+    target = out / f"training_curves_{Path(run).name}.png"
+    made.replace(target)
+    return target
+
+
+def make_figures(out: str | Path, scenario: str = "complex", case: int = 3, attention_step: int = 20,
+                 runs: list[str] | None = None) -> list[Path]:
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [fig5_trajectories(scenario, case, out), fig6_attention(scenario, case, attention_step, out)]
+    paths += [training_curves(Path(r), out) for r in runs or []]
+    return paths
