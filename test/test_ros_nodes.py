@@ -274,3 +274,36 @@ def test_the_sg_dqn_planner_starts_warm_and_a_crowd_size_change_builds_nothing(c
         spin_future(executor, answer, what=f"the answer for {n} humans")
     assert traces.built == (5, 10, 20, 50)  # nothing was built after start-up
     assert len(planner.latencies_ms) == 6
+
+
+def test_the_sg_dqn_planner_publishes_one_attention_weight_per_human(context):
+    planner, probe = _planner(context, policy="sg_dqn", lockstep=True), StateProbe(context=context)
+    markers = []
+    probe.create_subscription(T.TOPICS[T.PLANNER_MARKERS].msg_type, T.PLANNER_MARKERS, markers.append,
+                              T.MARKER_QOS)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner) and planner._attention_pub.get_subscription_count() > 0,
+               what="planner, probe and marker subscriber matched")
+    answer = probe.next_command()
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)
+    spin_future(executor, answer, what="a command")
+    spin_until(executor, lambda: len(markers) >= 1, what="attention markers")
+    texts = [m for m in markers[0].markers if m.ns == "attention"]
+    assert len(texts) == len(HUMANS)  # one weight per human
+    weights = [float(m.text) for m in texts]
+    expected = planner.policy.attention(odometry_to_robot(_odom_of(ROBOT), ROBOT[5:7], 0.3, 1.0),
+                                        pointcloud_to_humans(_cloud_of(HUMANS))[0])[1:]
+    np.testing.assert_allclose(weights, expected, atol=0.006)  # the markers print 2 decimals
+
+
+def _odom_of(robot):
+    from msg_adapters import robot_to_odometry
+
+    return robot_to_odometry(robot, 0)
+
+
+def _cloud_of(humans):
+    from msg_adapters import humans_to_pointcloud
+
+    return humans_to_pointcloud(humans, 0)

@@ -152,6 +152,7 @@ class PlannerNode(Node):
         self._answered_ns = -1                    # stamp of the last answered state (the newer of its two)
         self._answered_odom_ns = self._answered_humans_ns = -1  # each topic's stamp in that state
         self._last_cmd = Twist()
+        self._decided_state: tuple[np.ndarray, np.ndarray] | None = None
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_activity: int | None = None    # steady ns of the last state or command
         self._stale = False
@@ -221,9 +222,12 @@ class PlannerNode(Node):
         t0 = time.perf_counter()
         self._answered_ns = max(self._odom_ns, self._humans_ns)
         self._answered_odom_ns, self._answered_humans_ns = self._odom_ns, self._humans_ns
+        self._decided_state = None
         twist = self._decide()
         self._cmd_pub.publish(twist)
         self._last_cmd = twist
+        if self._decided_state is not None:
+            self._publish_attention(*self._decided_state)
         self.latencies_ms.append((time.perf_counter() - t0) * 1e3)
         self._touch()
 
@@ -251,7 +255,7 @@ class PlannerNode(Node):
             self.get_logger().error(f"cannot plan ({type(exc).__name__}: {exc}): zero velocity",
                                     throttle_duration_sec=1.0)
             return Twist()
-        self._publish_attention(robot, humans)
+        self._decided_state = (robot, humans)  # for the attention markers, published after the command
         return twist
 
     def _publish_attention(self, robot: np.ndarray, humans: np.ndarray) -> None:
@@ -259,9 +263,11 @@ class PlannerNode(Node):
         if attention is None or self._attention_pub.get_subscription_count() == 0:
             return
         try:
-            weights = attention(robot, humans)
-            self._attention_pub.publish(crowd_markers(robot, humans, self._answered_ns, attention=weights))
-        except Exception as exc:  # noqa: BLE001 - display only
+            weights = np.asarray(attention(robot, humans), dtype=np.float64).reshape(-1)
+            # SGDQNPolicy.attention gives the robot row over [self, humans...]: the markers take the humans'.
+            per_human = weights[1:] if weights.shape[0] == humans.shape[0] + 1 else weights
+            self._attention_pub.publish(crowd_markers(robot, humans, self._answered_ns, attention=per_human))
+        except ValueError as exc:  # weights that do not fit the crowd: display only (the command is out)
             self.get_logger().warn(f"no attention markers: {exc}", throttle_duration_sec=10.0)
 
     # --------------------------------------------------------------- timers
