@@ -78,34 +78,18 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
     """
     if drain is not None:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = None
-        code = 0
-        try:
-            node = make_node()
-            _spin_then_drain(node, *drain)
-        except KeyboardInterrupt:  # a signal that came before our handlers were installed
-            pass
-        except ParameterException as exc:
-            print(f"{name}: invalid parameter: {exc}", file=sys.stderr)
-            code = 2
-        except user_errors as exc:
-            print(f"{name}: {exc}", file=sys.stderr)
-            code = 2
-        finally:
-            if node is not None:
-                if on_exit is not None:
-                    on_exit(node)
-                node.destroy_node()
-            rclpy.try_shutdown()
-        return code
-    rclpy.init(args=args)
+    else:
+        rclpy.init(args=args)
     node = None
     code = 0
     try:
         node = make_node()
-        spin(node, until=until(node) if until else None)
-        if on_done is not None:
-            code = on_done(node)
+        if drain is not None:
+            _spin_then_drain(node, *drain)
+        else:
+            spin(node, until=until(node) if until else None)
+            if on_done is not None:
+                code = on_done(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except ParameterException as exc:
