@@ -17,3 +17,5 @@ crowd_sim:
     frame_id: map               # world frame (humans, goal, markers)
     odom_frame_id: odom         # odometry frame, identical to map here
     base_frame_id: base_link    # robot body frame (odometry child frame and cmd_vel frame)
+    sim: ""                     # simulator settings "KEY=VALUE;KEY=VALUE" (SimConfig fields, reward.X, orca.X),
+                                # e.g. "timeout_rule=time_limit;reward.goal_radius=0.2"; "" = the scenario's

@@ -178,3 +178,43 @@ class SimConfig:
             if key in data:
                 data[key] = tuple(data[key])
         return SimConfig(**data)
+
+
+def typed_setting(key: str, value: str, kind: type, flag: str):
+    """``value`` (text) as ``kind`` (bool, int, float, str), or a ValueError naming ``flag`` and ``key``."""
+    if kind is bool:
+        if value.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"{flag} {key} needs true or false, got {value!r}")
+        return value.lower() in ("true", "1")
+    try:
+        return kind(value)
+    except ValueError:
+        raise ValueError(f"{flag} {key} needs {'an' if kind is int else 'a'} {kind.__name__}, got {value!r}") from None
+
+
+def sim_config_with(scenario: str, settings: list[str], flag: str = "--sim") -> SimConfig:
+    """The scenario's SimConfig with ``KEY=VALUE`` settings: any scalar field by name, ``reward.X`` and
+    ``orca.X`` for the nested ones; values converted to the field's type and checked by SimConfig itself.
+    The one parser behind ``sg-dqn-nav evaluate/table --sim`` and the ``crowd_sim`` node's ``sim`` parameter.
+    ValueError (prefixed with ``flag``) names the wrong key or value."""
+    base = SimConfig.for_scenario(scenario)
+    top: dict = {}
+    nested: dict[str, dict] = {"reward": {}, "orca": {}}
+    for item in settings:
+        key, sep, value = item.strip().partition("=")
+        group, dot, name = key.partition(".")
+        target = getattr(base, group) if dot and group in nested else base
+        field_name = name if dot and group in nested else key
+        scalars = {f.name for f in dataclasses.fields(target)
+                   if isinstance(getattr(target, f.name), (bool, int, float, str))}
+        if not sep or field_name not in scalars:
+            choices = sorted(scalars - {"scenario"}) + [f"{g}.<field>" for g in nested]
+            raise ValueError(f"{flag} expects KEY=VALUE with KEY one of {choices}, got {item!r}")
+        if field_name == "scenario":
+            raise ValueError(f"{flag} scenario: set the scenario itself instead")
+        typed = typed_setting(key, value, type(getattr(target, field_name)), flag)
+        (nested[group] if target is not base else top)[field_name] = typed
+    for group, values in nested.items():
+        if values:
+            top[group] = dataclasses.replace(getattr(base, group), **values)
+    return dataclasses.replace(base, **top)

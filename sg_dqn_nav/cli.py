@@ -232,20 +232,11 @@ def _cmd_bag_metrics(args: argparse.Namespace) -> int:
     return 0
 
 
-def _typed_value(key: str, value: str, kind: type, flag: str):
-    if kind is bool:
-        if value.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{flag} {key} needs true or false, got {value!r}")
-        return value.lower() in ("true", "1")
-    try:
-        return kind(value)
-    except ValueError:
-        raise ValueError(f"{flag} {key} needs {'an' if kind is int else 'a'} {kind.__name__}, got {value!r}") from None
-
-
 def _parse_overrides(items: list[str]) -> dict:
     """``KEY=VALUE`` pairs for TrainConfig fields, converted to each field's type."""
     import dataclasses
+
+    from crowd_sim_node.config import typed_setting
 
     from .train import TrainConfig
 
@@ -255,38 +246,14 @@ def _parse_overrides(items: list[str]) -> dict:
         key, sep, value = item.partition("=")
         if not sep or key not in fields:
             raise ValueError(f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}")
-        out[key] = _typed_value(key, value, type(getattr(TrainConfig(), key)), "--set")
+        out[key] = typed_setting(key, value, type(getattr(TrainConfig(), key)), "--set")
     return out
 
 
 def _sim_config(scenario: str, items: list[str]):
-    """The scenario's SimConfig with ``--sim KEY=VALUE`` overrides (scalar fields; ``reward.X`` and
-    ``orca.X`` for the nested ones)."""
-    import dataclasses
+    from crowd_sim_node.config import sim_config_with
 
-    from crowd_sim_node.config import SimConfig
-
-    base = SimConfig.for_scenario(scenario)
-    top: dict = {}
-    nested: dict[str, dict] = {"reward": {}, "orca": {}}
-    for item in items:
-        key, sep, value = item.partition("=")
-        group, dot, name = key.partition(".")
-        target = getattr(base, group) if dot and group in nested else base
-        field = name if dot and group in nested else key
-        scalars = {f.name for f in dataclasses.fields(target)
-                   if isinstance(getattr(target, f.name), (bool, int, float, str))}
-        if not sep or field not in scalars:
-            choices = sorted(scalars - {"scenario"}) + [f"{g}.<field>" for g in nested]
-            raise ValueError(f"--sim expects KEY=VALUE with KEY one of {choices}, got {item!r}")
-        if field == "scenario":
-            raise ValueError("--sim scenario: use --scenario")
-        typed = _typed_value(key, value, type(getattr(target, field)), "--sim")
-        (nested[group] if target is not base else top)[field] = typed
-    for group, values in nested.items():
-        if values:
-            top[group] = dataclasses.replace(getattr(base, group), **values)
-    return dataclasses.replace(base, **top)
+    return sim_config_with(scenario, items, "--sim")
 
 
 def _non_negative_int(text: str) -> int:

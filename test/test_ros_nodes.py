@@ -307,3 +307,16 @@ def _cloud_of(humans):
     from msg_adapters import humans_to_pointcloud
 
     return humans_to_pointcloud(humans, 0)
+
+
+def test_the_simulator_settings_are_ros_parameters(context):
+    sim = CrowdSimNode(context=context, parameter_overrides=params(
+        scenario="complex", sim="timeout_rule=time_limit; reward.goal_radius=0.2;regoal_steps=3"))
+    assert (sim.cfg.scenario, sim.cfg.human_num, sim.cfg.timeout_rule, sim.cfg.regoal_steps) == (
+        "complex", 10, "time_limit", 3)
+    assert sim.cfg.reward.goal_radius == 0.2 and sim.cfg.max_steps == 120
+    sim.destroy_node()
+    for bad, reason in (("walls=3", "expects KEY=VALUE"), ("timeout_rule=never", "timeout_rule must be one of"),
+                        ("regoal_steps=two", "needs an int")):
+        with pytest.raises(InvalidParameterValueException, match=reason):
+            CrowdSimNode(context=context, parameter_overrides=params(sim=bad))

@@ -47,7 +47,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped, humans_to_pointcloud,
                           ns_to_time, robot_to_odometry, to_diagnostic_array, twist_to_velocity)
 from msg_adapters import topics as T
-from crowd_sim_node.config import PHASES, SCENARIOS, SimConfig
+from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
 
@@ -75,7 +75,22 @@ PARAMS = (
     Param("frame_id", "map", "world frame of the humans, the goal and the markers"),
     Param("odom_frame_id", "odom", "frame of the odometry pose (identical to the world frame here)"),
     Param("base_frame_id", "base_link", "the robot's body frame (odometry child frame, cmd_vel frame)"),
+    Param("sim", "", "simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields, "
+                     "reward.X, orca.X), as `sg-dqn-nav evaluate --sim`; '' = the scenario's defaults",
+          lambda v: _check_sim_settings(v)),
 )
+
+
+def _sim_settings(value: str) -> list[str]:
+    return [item for item in value.split(";") if item.strip()]
+
+
+def _check_sim_settings(value: str) -> str | None:
+    try:
+        sim_config_with("simple", _sim_settings(value), "sim")
+    except ValueError as exc:
+        return str(exc)
+    return None
 
 LOCKSTEP_POLL_S = 0.01
 """Wall period of the lockstep watchdog (cmd_timeout checks and the wait for subscribers)."""
@@ -89,7 +104,7 @@ class CrowdSimNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("crowd_sim", **kwargs)
         self.p = p = declare_params_or_destroy(self, PARAMS)
-        self.cfg = SimConfig.for_scenario(p.scenario)
+        self.cfg = sim_config_with(p.scenario, _sim_settings(p.sim), "sim")
         self.sim = CrowdSim(self.cfg)
         self.dt_ns = int(round(self.cfg.time_step * 1e9))
         self.done = Future()
