@@ -34,6 +34,9 @@ class Outcome(IntEnum):
     TIMEOUT = 3
 
 
+_RUNNING, _SUCCESS, _COLLISION = int(Outcome.RUNNING), int(Outcome.SUCCESS), int(Outcome.COLLISION)
+
+
 @dataclass
 class Observation:
     """World-frame state. Batched: robot (B, 9), humans (B, N, 5); single: robot (9,), humans (N, 5)."""
@@ -92,6 +95,7 @@ class BatchCrowdSim:
         self.case_id = np.full(B, -1, dtype=np.int64)
         self._rngs: list[np.random.Generator | None] = [None] * B
         self._orca = [CentralizedOrca(cfg.orca, cfg.time_step) for _ in range(B)]
+        self._priority_low_first = [(name, int(Outcome[name.upper()])) for name in reversed(cfg.terminal_priority)]
         self.turning_points: list[list[list[np.ndarray]]] = [[[] for _ in range(n)] for _ in range(B)]
         # Humans whose goal was replaced since their last step: a second replacement before they move
         # (an automatic re-goal, then a replayed goal) is the same turn.
@@ -249,16 +253,16 @@ class BatchCrowdSim:
             "collision": r.collision,
             "success": r.reached_goal,
         }
-        outcome = np.full(self.batch_size, Outcome.RUNNING, dtype=np.int64)
-        for name in reversed(cfg.terminal_priority):  # the highest priority is written last
-            outcome = np.where(events[name], int(Outcome[name.upper()]), outcome)
-        outcome = np.where(live, outcome, int(Outcome.RUNNING))
+        outcome = np.full(self.batch_size, _RUNNING, dtype=np.int64)
+        for name, code in self._priority_low_first:  # the highest priority is written last
+            outcome = np.where(events[name], code, outcome)
+        outcome = np.where(live, outcome, _RUNNING)
         rw = cfg.reward
-        terminal = np.select([outcome == Outcome.SUCCESS, outcome == Outcome.COLLISION],
-                             [rw.success_reward, rw.collision_penalty], 0.0)
+        terminal = np.where(outcome == _SUCCESS, rw.success_reward,
+                            np.where(outcome == _COLLISION, rw.collision_penalty, 0.0))
         reward = np.where(live, r.shaping + terminal, 0.0)
-        done_now = live & (outcome != Outcome.RUNNING)
-        discomfort = live & (outcome == Outcome.RUNNING) & (r.min_separation < rw.discomfort_dist)
+        done_now = live & (outcome != _RUNNING)
+        discomfort = live & (outcome == _RUNNING) & (r.min_separation < rw.discomfort_dist)
 
         live2 = live[:, None]
         self.robot_pos = np.where(live2, robot_next, self.robot_pos)
