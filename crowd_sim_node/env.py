@@ -264,11 +264,14 @@ class BatchCrowdSim:
         done_now = live & (outcome != _RUNNING)
         discomfort = live & (outcome == _RUNNING) & (r.min_separation < rw.discomfort_dist)
 
-        live2 = live[:, None]
-        self.robot_pos = np.where(live2, robot_next, self.robot_pos)
-        self.robot_vel = np.where(live2, actions, self.robot_vel)
-        self.human_pos = np.where(live2[..., None], human_next, self.human_pos)
-        self.human_vel = np.where(live2[..., None], new_vel, self.human_vel)
+        if live.all():  # the usual case (always, for one episode): nothing to keep from before
+            self.robot_pos, self.robot_vel, self.human_pos, self.human_vel = robot_next, actions, human_next, new_vel
+        else:
+            live2 = live[:, None]
+            self.robot_pos = np.where(live2, robot_next, self.robot_pos)
+            self.robot_vel = np.where(live2, actions, self.robot_vel)
+            self.human_pos = np.where(live2[..., None], human_next, self.human_pos)
+            self.human_vel = np.where(live2[..., None], new_vel, self.human_vel)
         self.steps = steps
         self.done = self.done | done_now
         self._turned &= ~live[:, None]
