@@ -34,9 +34,10 @@ def closest_approach(rel_start, rel_end):
     seg = rel_end - rel_start
     seg_len2 = (seg * seg).sum(-1)
     # Projection of the origin on the segment, clipped to [0, 1]; a zero-length segment projects on t = 0.
-    safe_len2 = xp.where(seg_len2 > 0, seg_len2, xp.ones_like(seg_len2))
+    moving = seg_len2 > 0
+    safe_len2 = xp.where(moving, seg_len2, 1.0)  # scalar fill: the same values as a filled array, fewer ops
     t = xp.clip(-(rel_start * seg).sum(-1) / safe_len2, 0.0, 1.0)
-    t = xp.where(seg_len2 > 0, t, xp.zeros_like(t))
+    t = xp.where(moving, t, 0.0)
     closest = rel_start + t[..., None] * seg
     return xp.sqrt((closest * closest).sum(-1))
 
@@ -88,26 +89,20 @@ def compute_reward(
     separation = closest_approach(rel_start, rel_end) - human_radius - robot_radius
     inf = float("inf")
     if human_mask is not None:
-        separation = xp.where(human_mask, separation, xp.full_like(separation, inf))
+        separation = xp.where(human_mask, separation, inf)
     if separation.shape[-1] > 0:
         min_sep = xp.amin(separation, -1)
     else:
         min_sep = xp.full_like(robot_pos[..., 0], inf)
     collision = min_sep < 0
     below = separation < cfg.discomfort_dist
-    discomfort = xp.where(
-        below, cfg.discomfort_factor * (separation - cfg.discomfort_dist), xp.zeros_like(separation)
-    ).sum(-1)
+    discomfort = xp.where(below, cfg.discomfort_factor * (separation - cfg.discomfort_dist), 0.0).sum(-1)
 
     dist_before = xp.sqrt(((robot_pos - goal) ** 2).sum(-1))
     dist_after = xp.sqrt(((robot_next_pos - goal) ** 2).sum(-1))
     reached_goal = dist_after < cfg.goal_radius
     progress = cfg.progress_weight * (dist_before - dist_after)
 
-    terminal = xp.where(
-        collision,
-        xp.full_like(progress, cfg.collision_penalty),
-        xp.where(reached_goal, xp.full_like(progress, cfg.success_reward), xp.zeros_like(progress)),
-    )
+    terminal = xp.where(collision, cfg.collision_penalty, xp.where(reached_goal, cfg.success_reward, 0.0))
     shaping = progress + discomfort
     return StepReward(shaping + terminal, shaping, collision, reached_goal, min_sep)
