@@ -102,3 +102,35 @@ def test_the_local_cluster_listens_on_loopback_only():
     finally:
         client.close()
         cluster.close()
+
+
+def test_an_interrupted_group_resumes_exactly_inside_the_sweep(tmp_path):
+    """A group stopped after its episode-2 checkpoint (as a killed sweep leaves it) continues from there when the
+    sweep runs again, and ends with the weights of an uninterrupted run."""
+    import dataclasses
+
+    import torch
+
+    from sg_dqn_nav.sweep import SweepSpec, group_dir, train_group_task
+    from sg_dqn_nav.train import train_seeds
+
+    overrides = (("batch_size", 16), ("parallel_envs", 2), ("replay_capacity", 500), ("target_update_episodes", 2),
+                 ("updates_per_episode", 2), ("val_cases", 2), ("val_interval", 2))
+    spec = SweepSpec(policies=("sg_dqn",), scenarios=("simple",), seeds=(7, 17), episodes=4, overrides=overrides)
+    cfg = spec.train_config("sg_dqn", "simple")
+    straight = [tmp_path / "straight" / f"seed_{s}" for s in spec.seeds]
+    train_seeds(cfg, list(spec.seeds), straight, progress=False)
+    sweep = tmp_path / "sweep"
+    outs = [group_dir(sweep, "sg_dqn", "simple") / f"seed_{s}" for s in spec.seeds]
+    train_seeds(dataclasses.replace(cfg, episodes=2), list(spec.seeds), outs, progress=False)  # "interrupted"
+    for out in outs:
+        state = torch.load(out / "train_state.pt", weights_only=False)
+        state["train_config"]["episodes"] = 4  # the sweep's run, stopped at its episode-2 checkpoint
+        torch.save(state, out / "train_state.pt")
+    result = train_group_task(str(sweep), "sg_dqn", "simple", list(spec.seeds), cfg.to_dict())
+    assert result["resumed"] and not result["skipped"]
+    for a, b in zip(straight, outs):
+        wa = torch.load(a / "last.pt", weights_only=False)["q_net"]
+        wb = torch.load(b / "last.pt", weights_only=False)["q_net"]
+        assert all(torch.equal(wa[k], wb[k]) for k in wa)
+    assert train_group_task(str(sweep), "sg_dqn", "simple", list(spec.seeds), cfg.to_dict())["skipped"]
