@@ -19,6 +19,7 @@ def _cmd_orca(args: argparse.Namespace) -> int:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> int:
+    from crowd_sim_node.config import sim_config_with
     from crowd_sim_node.metrics import format_table
 
     from .evaluate import evaluate
@@ -27,7 +28,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(args.threads)
-    cfg = _sim_config(args.scenario, args.sim)
+    cfg = sim_config_with(args.scenario, args.sim, "--sim")
     crowds = None
     if args.crowd is not None:
         from crowd_sim_node.crowd_file import load_crowd_file
@@ -108,13 +109,14 @@ def _cmd_table(args: argparse.Namespace) -> int:
     args.scenario = args.scenario or "simple"
     import torch
 
+    from crowd_sim_node.config import sim_config_with
     from crowd_sim_node.metrics import format_table
 
     from .evaluate import evaluate
     from .policies import make_policy
 
     torch.set_num_threads(1)
-    cfg = _sim_config(args.scenario, args.sim)
+    cfg = sim_config_with(args.scenario, args.sim, "--sim")
     rows = []
     for name in args.policies.split(","):
         model = args.model if name in LEARNED_POLICIES else None
@@ -175,12 +177,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise ValueError("give either --bag DIR or --policy P (with --scenario and --case)")
     if args.bag is not None:
         frames = frames_from_bag(args.bag)
-        scenario = frames.title.split(" on ")[1].split(",")[0] if " on " in frames.title else "simple"
-        scenario = scenario if scenario in ("simple", "complex") else "simple"
     else:
         frames = frames_from_policy(args.policy, args.scenario, args.phase, args.case, args.model)
-        scenario = args.scenario
-    out = write(frames, args.out, scenario, step=args.step, fps=args.fps)
+    out = write(frames, args.out, step=args.step, fps=args.fps)
     print(f"wrote {out} ({len(frames.states)} states, {frames.outcome})")
     return 0
 
@@ -248,12 +247,6 @@ def _parse_overrides(items: list[str]) -> dict:
             raise ValueError(f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}")
         out[key] = typed_setting(key, value, type(getattr(TrainConfig(), key)), "--set")
     return out
-
-
-def _sim_config(scenario: str, items: list[str]):
-    from crowd_sim_node.config import sim_config_with
-
-    return sim_config_with(scenario, items, "--sim")
 
 
 def _non_negative_int(text: str) -> int:

@@ -17,21 +17,20 @@ from crowd_sim_node.config import SimConfig
 FIG5_POLICIES = ("orca", "dueling_dqn", "sg_dqn")
 
 
-def fig5_trajectories(scenario: str, case: int, out: Path, stamp_every_s: float = 3.0) -> Path:
-    """Three panels, one per policy: robot (thick) and human trails, a time stamp every few seconds."""
+def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp_every_s: float = 3.0) -> Path:
+    """Three panels, one per policy (``episodes``: policy name -> its EpisodeFrames on this case): robot (thick)
+    and human trails, a time stamp every few seconds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from .render import frames_from_policy
 
     cfg = SimConfig.for_scenario(scenario)
     fig, axes = plt.subplots(1, len(FIG5_POLICIES), figsize=(5 * len(FIG5_POLICIES), 5.8))
     every = max(1, int(round(stamp_every_s / cfg.time_step)))
     lim = max(cfg.circle_radius + 1.5, cfg.square_width / 2 + 1.0)
     for ax, name in zip(axes, FIG5_POLICIES):
-        frames = frames_from_policy(name, scenario, "test", case)
+        frames = episodes[name]
         robot = np.array([s.robot[0:2] for s in frames.states])
         humans = np.array([s.humans[:, 0:2] for s in frames.states])  # (T, N, 2)
         colors = plt.cm.tab10(np.arange(humans.shape[1]) % 10)
@@ -61,16 +60,16 @@ def fig5_trajectories(scenario: str, case: int, out: Path, stamp_every_s: float 
     return path
 
 
-def fig6_attention(scenario: str, case: int, step: int, out: Path) -> Path:
-    """One SG-DQN decision (test case ``case``, step ``step``) with the humans coloured by attention."""
+def fig6_attention(frames, scenario: str, case: int, step: int, out: Path) -> Path:
+    """One SG-DQN decision (``frames``: its episode on test case ``case``; step ``step``) with the humans
+    coloured by attention."""
     from PIL import Image
 
-    from .render import draw, frames_from_policy
+    from .render import draw
 
-    frames = frames_from_policy("sg_dqn", scenario, "test", case)
     step = min(step, len(frames.states) - 1)
     path = out / f"fig6_attention_{scenario}_case{case}_t{step}.png"
-    Image.fromarray(draw(frames, step, SimConfig.for_scenario(scenario))).save(path)
+    Image.fromarray(draw(frames, step)).save(path)
     return path
 
 
@@ -93,8 +92,13 @@ def training_curves(run: Path, out: Path) -> Path:
 
 def make_figures(out: str | Path, scenario: str = "complex", case: int = 3, attention_step: int = 20,
                  runs: list[str] | None = None) -> list[Path]:
+    from .render import frames_from_policy
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    paths = [fig5_trajectories(scenario, case, out), fig6_attention(scenario, case, attention_step, out)]
+    # each policy's episode once: Fig. 6 is a step of the SG-DQN episode of Fig. 5
+    episodes = {name: frames_from_policy(name, scenario, "test", case) for name in FIG5_POLICIES}
+    paths = [fig5_trajectories(episodes, scenario, case, out),
+             fig6_attention(episodes["sg_dqn"], scenario, case, attention_step, out)]
     paths += [training_curves(Path(r), out) for r in runs or []]
     return paths

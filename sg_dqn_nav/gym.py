@@ -87,7 +87,7 @@ class CrowdNavEnv(gymnasium.Env):
     def step(self, action):
         if self._world is None or self.sim.done:
             raise RuntimeError("call reset() before step() (the episode is over or was never started)")
-        velocity = self.velocity_of(action)
+        velocity = self.velocity_of(action, self._world.robot)
         res = self.sim.step(velocity)
         self._world = res.observation
         self._trail.append(np.concatenate([self._world.robot[0:2], self._world.humans[:, 0:2].ravel()]))
@@ -97,13 +97,13 @@ class CrowdNavEnv(gymnasium.Env):
         truncated = res.outcome == Outcome.TIMEOUT
         return self._observation(), float(res.reward), bool(terminated), bool(truncated), info
 
-    def velocity_of(self, action) -> np.ndarray:
-        """The world-frame velocity (m/s) an action commands in the current state."""
+    def velocity_of(self, action, robot: np.ndarray) -> np.ndarray:
+        """The world-frame velocity (m/s) an action commands for the world-frame robot state (9,)."""
         if self.action_type == "discrete":
             index = np.asarray(action)
             if index.shape != () or not np.issubdtype(index.dtype, np.integer) or not 0 <= int(index) < N_ACTIONS:
                 raise ValueError(f"action must be an integer in [0, {N_ACTIONS}), got {action!r}")
-            return goal_frame_to_world(self._actions[int(index)], self._world.robot)
+            return goal_frame_to_world(self._actions[int(index)], robot)
         velocity = np.asarray(action, dtype=np.float64)
         if velocity.shape != (2,) or not np.isfinite(velocity).all():
             raise ValueError(f"action must be a finite world-frame velocity (vx, vy) in m/s, got {action!r}")
@@ -230,8 +230,7 @@ class CrowdNavVectorEnv(gymnasium.vector.VectorEnv):
         velocity = np.zeros((n, 2))
         stepping = ~self._autoreset
         for i in np.flatnonzero(stepping):
-            self.single._world = Observation(obs.robot[i], obs.humans[i])
-            velocity[i] = self.single.velocity_of(actions[i])
+            velocity[i] = self.single.velocity_of(actions[i], obs.robot[i])
         _, reward, _, info = self.batch.step(velocity, active=stepping)
         outcome = np.where(stepping, info.outcome, int(Outcome.RUNNING))
         terminated = (outcome == Outcome.SUCCESS) | (outcome == Outcome.COLLISION)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crowd_sim_node.config import SimConfig
+from crowd_sim_node.config import SCENARIOS, SimConfig
 from crowd_sim_node.env import CrowdSim, Observation
 
 
@@ -25,6 +25,8 @@ class EpisodeFrames:
     outcome: str
     title: str
     time_step: float
+    scenario: str
+    """'simple' or 'complex': sets the drawing's extent."""
 
 
 def frames_from_policy(policy_name: str, scenario: str, phase: str, case: int,
@@ -49,7 +51,7 @@ def frames_from_policy(policy_name: str, scenario: str, phase: str, case: int,
             break
     attention.append(attend(obs.robot, obs.humans)[1:] if attend is not None else None)
     return EpisodeFrames(states, goals, attention, res.outcome.name.lower(),
-                         f"{policy_name} on {scenario}, {phase} case {case}", cfg.time_step)
+                         f"{policy_name} on {scenario}, {phase} case {case}", cfg.time_step, scenario)
 
 
 def frames_from_bag(folder: str | Path) -> EpisodeFrames:
@@ -69,13 +71,15 @@ def frames_from_bag(folder: str | Path) -> EpisodeFrames:
     outcome = meta.get("outcome", "unknown")
     title = (f"{meta.get('policy', '?')} on {meta.get('scenario', '?')}, {meta.get('phase', '?')} "
              f"case {meta.get('case_id', '?')}")
-    return EpisodeFrames(states, [None] * T, [None] * T, outcome, title, 0.25)
+    scenario = meta.get("scenario") if meta.get("scenario") in SCENARIOS else "simple"
+    return EpisodeFrames(states, [None] * T, [None] * T, outcome, title, 0.25, scenario)
 
 
-def draw(frames: EpisodeFrames, t: int, cfg: SimConfig) -> np.ndarray:
+def draw(frames: EpisodeFrames, t: int) -> np.ndarray:
     """Frame ``t`` as an (H, W, 3) uint8 image."""
     from .gym import render_scene
 
+    cfg = SimConfig.for_scenario(frames.scenario)
     if not 0 <= t < len(frames.states):
         raise ValueError(f"step {t} is outside the episode (0..{len(frames.states) - 1})")
     trail = np.array([np.concatenate([s.robot[0:2], s.humans[:, 0:2].ravel()]) for s in frames.states[: t + 1]])
@@ -84,19 +88,18 @@ def draw(frames: EpisodeFrames, t: int, cfg: SimConfig) -> np.ndarray:
     return render_scene(frames.states[t], frames.goals[t], trail, cfg, title, attention=frames.attention[t])
 
 
-def write(frames: EpisodeFrames, out: str | Path, scenario: str, step: int | None = None, fps: float = 4.0) -> Path:
+def write(frames: EpisodeFrames, out: str | Path, step: int | None = None, fps: float = 4.0) -> Path:
     """A GIF of the whole episode (``.gif``) or one step as a PNG (``.png``, step ``step``, default the last)."""
     from PIL import Image
 
     out = Path(out)
-    cfg = SimConfig.for_scenario(scenario)
     suffix = out.suffix.lower()
     if suffix not in (".gif", ".png"):
         raise ValueError(f"--out must end in .gif (animation) or .png (one step), got {out.name!r}")
     out.parent.mkdir(parents=True, exist_ok=True)
     if suffix == ".png":
-        Image.fromarray(draw(frames, len(frames.states) - 1 if step is None else step, cfg)).save(out)
+        Image.fromarray(draw(frames, len(frames.states) - 1 if step is None else step)).save(out)
         return out
-    images = [Image.fromarray(draw(frames, t, cfg)) for t in range(len(frames.states))]
+    images = [Image.fromarray(draw(frames, t)) for t in range(len(frames.states))]
     images[0].save(out, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
     return out

@@ -12,13 +12,26 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import torch
 
+from crowd_sim_node.frames import goal_frame_to_world, to_goal_frame
 from crowd_sim_node.metrics import compute_metrics
 
 from .evaluate import run_batched_episodes
+from .planner import RolloutPlanner
 from .sgdqn import SGDQNPolicy, load_checkpoint, trained_policy
-from .train import make_batch_policy
+
+
+def make_batch_policy(planner: RolloutPlanner, actions_goal: torch.Tensor):
+    """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2)."""
+    def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32),
+                               torch.as_tensor(humans, dtype=torch.float32))
+        a = planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
+        return goal_frame_to_world(actions_goal[a].double().numpy(), robot)
+    return policy
+
 
 _CKPT = re.compile(r"ckpt_(\d+)\.pt$")
 

@@ -37,7 +37,6 @@ from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_re
 
 from .learners import QLearner, make_learner
 from .names import LEARNED_POLICIES
-from .planner import RolloutPlanner
 from .sgdqn import load_checkpoint, save_checkpoint
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
@@ -214,16 +213,6 @@ class ReplayMemory:
 def epsilon_at(cfg: TrainConfig, episode: int) -> float:
     frac = min(1.0, episode / max(1, cfg.epsilon_decay_episodes))
     return cfg.epsilon_start + frac * (cfg.epsilon_end - cfg.epsilon_start)
-
-
-def make_batch_policy(planner: RolloutPlanner, actions_goal: torch.Tensor):
-    """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2)."""
-    def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32),
-                               torch.as_tensor(humans, dtype=torch.float32))
-        a = planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
-        return goal_frame_to_world(actions_goal[a].double().numpy(), robot)
-    return policy
 
 
 def _goal_frame_stacks(robot: np.ndarray, humans: np.ndarray, S: int) -> tuple[torch.Tensor, torch.Tensor]:

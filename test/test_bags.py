@@ -277,6 +277,6 @@ def test_a_recorded_episode_renders_from_its_bag(run, tmp_path):
     _, bags, records = run
     frames = frames_from_bag(bags[0])
     assert frames.outcome == records[0].outcome and len(frames.states) >= len(records[0].rewards)
-    out = write(frames, tmp_path / "bag.gif", "simple")
+    out = write(frames, tmp_path / "bag.gif")
     with Image.open(out) as gif:
         assert gif.n_frames == len(frames.states)

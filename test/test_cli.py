@@ -103,7 +103,7 @@ def test_select_revalidates_the_checkpoints_of_a_run_and_copies_the_winner(tmp_p
 
 def test_sim_overrides_build_the_scenario_config_with_nested_fields():
     from crowd_sim_node.config import SimConfig
-    from sg_dqn_nav.cli import _sim_config
+    from crowd_sim_node.config import sim_config_with as _sim_config  # what --sim parses with
 
     cfg = _sim_config("complex", ["timeout_rule=time_limit", "regoal_resets_velocity=false", "reward.goal_radius=0.2",
                                   "orca.time_horizon=3", "regoal_steps=3"])

@@ -9,7 +9,7 @@ from sg_dqn_nav.render import frames_from_policy, write
 
 def test_an_orca_episode_becomes_a_gif_with_one_frame_per_state(tmp_path):
     frames = frames_from_policy("orca", "simple", "test", 2)
-    out = write(frames, tmp_path / "ep.gif", "simple")
+    out = write(frames, tmp_path / "ep.gif")
     with Image.open(out) as gif:
         assert gif.n_frames == len(frames.states) > 10
         gif.seek(gif.n_frames - 1)

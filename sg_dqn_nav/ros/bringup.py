@@ -186,7 +186,7 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
     from ..render import frames_from_bag, write
 
     first = find_bags(bags)[0]
-    gif = write(frames_from_bag(first), out / f"{first.name}.gif", args.scenario)
+    gif = write(frames_from_bag(first), out / f"{first.name}.gif")
     print(f"animation of the first episode: {gif}")
     complete = finished == args.episodes
     if not complete and not interrupted:

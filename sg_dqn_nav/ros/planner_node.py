@@ -152,7 +152,6 @@ class PlannerNode(Node):
         self._answered_ns = -1                    # stamp of the last answered state (the newer of its two)
         self._answered_odom_ns = self._answered_humans_ns = -1  # each topic's stamp in that state
         self._last_cmd = Twist()
-        self._decided_state: tuple[np.ndarray, np.ndarray] | None = None
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._last_activity: int | None = None    # steady ns of the last state or command
         self._stale = False
@@ -222,28 +221,28 @@ class PlannerNode(Node):
         t0 = time.perf_counter()
         self._answered_ns = max(self._odom_ns, self._humans_ns)
         self._answered_odom_ns, self._answered_humans_ns = self._odom_ns, self._humans_ns
-        self._decided_state = None
-        twist = self._decide()
+        twist, decided = self._decide()
         self._cmd_pub.publish(twist)
         self._last_cmd = twist
-        if self._decided_state is not None:
-            self._publish_attention(*self._decided_state)
+        if decided is not None:  # the attention markers go out after the command
+            self._publish_attention(*decided)
         self.latencies_ms.append((time.perf_counter() - t0) * 1e3)
         self._touch()
 
-    def _decide(self) -> Twist:
+    def _decide(self) -> tuple[Twist, tuple[np.ndarray, np.ndarray] | None]:
+        """(command, the (robot, humans) state the policy decided on, or None for a zero command)."""
         if self.policy is None:
             self.get_logger().error(f"no policy ({self.policy_error}): zero velocity", throttle_duration_sec=5.0)
-            return Twist()
+            return Twist(), None
         if self._goal is None:
             self.get_logger().warn(f"no goal on {self.resolve_topic_name(T.GOAL)} yet: zero velocity",
                                    throttle_duration_sec=5.0)
-            return Twist()
+            return Twist(), None
         try:
             robot = odometry_to_robot(self._odom, self._goal, self.p.robot_radius, self.p.v_pref)
             humans, _ = pointcloud_to_humans(self._humans)
             if math.dist(robot[0:2], self._goal) < self.p.goal_tolerance:
-                return Twist()
+                return Twist(), None
             velocity = np.asarray(self.policy.predict(robot, humans), dtype=np.float64)
             if velocity.shape != (2,) or not np.isfinite(velocity).all():
                 raise ValueError(f"policy returned {velocity!r}, expected a finite (vx, vy)")
@@ -254,9 +253,8 @@ class PlannerNode(Node):
         except Exception as exc:  # noqa: BLE001 - a bad state or a failing policy must stop the robot
             self.get_logger().error(f"cannot plan ({type(exc).__name__}: {exc}): zero velocity",
                                     throttle_duration_sec=1.0)
-            return Twist()
-        self._decided_state = (robot, humans)  # for the attention markers, published after the command
-        return twist
+            return Twist(), None
+        return twist, (robot, humans)
 
     def _publish_attention(self, robot: np.ndarray, humans: np.ndarray) -> None:
         attention = getattr(self.policy, "attention", None)
