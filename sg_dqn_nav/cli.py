@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from .names import LEARNED_POLICIES, POLICY_NAMES
+from .names import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
 
 
 def _cmd_orca(args: argparse.Namespace) -> int:
@@ -61,6 +61,10 @@ PAPER_ROWS = {
                      run_time_ms=0.05),
         "dueling_dqn": dict(success=0.986, collision=0.013, nav_time=11.25, disc_rate=0.011, avg_return=6.120,
                             run_time_ms=2.67),
+        "lm_sarl": dict(success=0.997, collision=0.003, nav_time=10.95, disc_rate=0.013, avg_return=6.297,
+                        run_time_ms=42.50),
+        "mp_rgl": dict(success=0.997, collision=0.003, nav_time=10.57, disc_rate=0.017, avg_return=6.388,
+                       run_time_ms=23.07),
         "sg_dqn": dict(success=0.996, collision=0.004, nav_time=10.15, disc_rate=0.025, avg_return=6.507,
                        run_time_ms=10.18),
     },
@@ -69,6 +73,10 @@ PAPER_ROWS = {
                      run_time_ms=0.08),
         "dueling_dqn": dict(success=0.950, collision=0.048, nav_time=13.66, disc_rate=0.029, avg_return=5.283,
                             run_time_ms=2.76),
+        "lm_sarl": dict(success=0.993, collision=0.007, nav_time=12.47, disc_rate=0.015, avg_return=5.860,
+                        run_time_ms=53.10),
+        "mp_rgl": dict(success=0.994, collision=0.006, nav_time=11.88, disc_rate=0.028, avg_return=6.033,
+                       run_time_ms=29.04),
         "sg_dqn": dict(success=0.992, collision=0.008, nav_time=11.71, disc_rate=0.032, avg_return=6.035,
                        run_time_ms=14.12),
     },
@@ -117,8 +125,28 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
     torch.set_num_threads(1)
     cfg = sim_config_with(args.scenario, args.sim, "--sim")
+    names = [n.strip() for n in (args.policies or ",".join(TABLE_POLICIES)).split(",") if n.strip()]
+    unknown = [n for n in names if n not in POLICY_NAMES]
+    if unknown:
+        raise ValueError(f"unknown policies {unknown}: choose from {POLICY_NAMES}")
+    learned = [n for n in names if n in LEARNED_POLICIES]
+    if args.model and len(learned) != 1:
+        raise ValueError(f"--model is the checkpoint of one learned policy; --policies lists {learned}")
+    if args.policies is None:
+        # The default list: every method of the paper's table that has a shipped model here, said out loud.
+        from .sgdqn import shipped_model
+
+        missing = []
+        for n in learned:
+            try:
+                shipped_model(args.scenario, n)
+            except FileNotFoundError:
+                missing.append(n)
+        if missing:
+            print(f"not in this table (no shipped {args.scenario} model): {', '.join(missing)}")
+        names = [n for n in names if n not in missing]
     rows = []
-    for name in args.policies.split(","):
+    for name in names:
         model = args.model if name in LEARNED_POLICIES else None
         metrics, records = evaluate(make_policy(name, cfg, model), cfg, first_case=args.first_case, cases=args.cases,
                                     progress=not args.no_progress)
@@ -279,7 +307,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("evaluate", help="run held-out cases with a policy and print the paper's metrics row")
     p.add_argument("--policy", required=True,
-                   help="sg_dqn (planning d=1, k=10), dueling_dqn (same model, d=0) or orca")
+                   help="sg_dqn (planning d=1, k=10), dueling_dqn (trained at d=0), lm_sarl, mp_rgl (value networks "
+                        "with a one-step lookahead) or orca; `--policy sg_dqn --planning-depth 0` is the "
+                        "'SG-DQN evaluated at d=0' ablation")
     p.add_argument("--scenario", choices=("simple", "complex"), default="simple",
                    help="simple = 5 circle-crossing humans; complex = 5 circle + 5 square-crossing")
     p.add_argument("--cases", type=_positive_int, default=1000, help="number of cases to run (default 1000)")
@@ -304,10 +334,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("table", help="evaluate several policies on the same test cases and print the paper's table")
     p.add_argument("--scenario", choices=("simple", "complex"), default=None, help="default simple")
-    p.add_argument("--policies", default="orca,dueling_dqn,sg_dqn", help="comma-separated policy names")
+    p.add_argument("--policies", default=None,
+                   help=f"comma-separated policy names (default: {','.join(TABLE_POLICIES)}, those with a "
+                        "shipped model)")
     p.add_argument("--cases", type=_positive_int, default=1000, help="number of test cases (default 1000)")
     p.add_argument("--first-case", type=_non_negative_int, default=0, help="first test case id (default 0)")
-    p.add_argument("--model", default=None, help="checkpoint for sg_dqn and dueling_dqn (default: shipped model)")
+    p.add_argument("--model", default=None, help="checkpoint for the one learned policy listed (default: each "
+                   "policy's shipped model)")
     p.add_argument("--json-dir", default=None, help="write one JSON per policy (metrics + episodes) here")
     p.add_argument("--sweep", type=Path, default=None, metavar="SWEEP",
                    help="print Table I/II from a `sg-dqn-nav sweep --out SWEEP` folder instead: every method's "
@@ -320,8 +353,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("train", help="train a learned policy (Algorithm 1), one seed or several at once")
     p.add_argument("--policy", default="sg_dqn", choices=LEARNED_POLICIES,
-                   help="sg_dqn (planner + jointly trained environment model) or dueling_dqn (trained at "
-                        "planning depth 0); default sg_dqn")
+                   help="sg_dqn (planner + jointly trained environment model), dueling_dqn (trained at "
+                        "planning depth 0), lm_sarl or mp_rgl (value network + one-step lookahead, MP-RGL with its "
+                        "motion predictor); default sg_dqn")
     p.add_argument("--scenario", choices=("simple", "complex"), default="simple", help="training scenario")
     p.add_argument("--seed", type=_non_negative_int, default=None,
                    help="one network/replay/exploration seed, results in OUT (default 7)")

@@ -1,7 +1,8 @@
 """``sg-dqn-nav figures``: the paper's figures, regenerated from the shipped models.
 
-- Fig. 5: the trajectories of ORCA, dueling DQN and SG-DQN on the same test case, positions stamped with the
-  time every ``stamp_every_s`` seconds (``fig5_trajectories_<scenario>_case<N>.png``).
+- Fig. 5: the trajectories of the paper's methods (ORCA, LM-SARL, MP-RGL-Onestep, dueling DQN, SG-DQN: those with a
+  shipped model for the scenario) on the same test case, positions stamped with the time every ``stamp_every_s``
+  seconds (``fig5_trajectories_<scenario>_case<N>.png``).
 - Fig. 6: the attention weights of one SG-DQN decision, humans coloured by weight
   (``fig6_attention_<scenario>_case<N>_t<step>.png``).
 - Fig. 4 (training curves) from training runs' logs, when ``runs`` are given (``training_curves_<run>.png``).
@@ -14,22 +15,37 @@ import numpy as np
 
 from crowd_sim_node.config import SimConfig
 
-FIG5_POLICIES = ("orca", "dueling_dqn", "sg_dqn")
+
+
+def fig5_policies(scenario: str) -> tuple[str, ...]:
+    """The paper's methods that can run in ``scenario`` here: ORCA and every learned one with a shipped model."""
+    from .names import TABLE_POLICIES
+    from .sgdqn import shipped_model
+
+    def shipped(name: str) -> bool:
+        try:
+            shipped_model(scenario, name)
+        except FileNotFoundError:
+            return False
+        return True
+
+    return tuple(n for n in TABLE_POLICIES if n == "orca" or shipped(n))
 
 
 def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp_every_s: float = 3.0) -> Path:
-    """Three panels, one per policy (``episodes``: policy name -> its EpisodeFrames on this case): robot (thick)
-    and human trails, a time stamp every few seconds."""
+    """One panel per policy (``episodes``: policy name -> its EpisodeFrames on this case, in panel order): robot
+    (thick) and human trails, a time stamp every few seconds."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     cfg = SimConfig.for_scenario(scenario)
-    fig, axes = plt.subplots(1, len(FIG5_POLICIES), figsize=(5 * len(FIG5_POLICIES), 5.8))
+    fig, axes = plt.subplots(1, len(episodes), figsize=(5 * len(episodes), 5.8), squeeze=False)
+    axes = axes[0]
     every = max(1, int(round(stamp_every_s / cfg.time_step)))
     lim = max(cfg.circle_radius + 1.5, cfg.square_width / 2 + 1.0)
-    for ax, name in zip(axes, FIG5_POLICIES):
+    for ax, name in zip(axes, episodes):
         frames = episodes[name]
         robot = np.array([s.robot[0:2] for s in frames.states])
         humans = np.array([s.humans[:, 0:2] for s in frames.states])  # (T, N, 2)
@@ -97,7 +113,7 @@ def make_figures(out: str | Path, scenario: str = "complex", case: int = 3, atte
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     # each policy's episode once: Fig. 6 is a step of the SG-DQN episode of Fig. 5
-    episodes = {name: frames_from_policy(name, scenario, "test", case) for name in FIG5_POLICIES}
+    episodes = {name: frames_from_policy(name, scenario, "test", case) for name in fig5_policies(scenario)}
     paths = [fig5_trajectories(episodes, scenario, case, out),
              fig6_attention(episodes["sg_dqn"], scenario, case, attention_step, out)]
     paths += [training_curves(Path(r), out) for r in runs or []]

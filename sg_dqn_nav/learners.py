@@ -10,6 +10,8 @@ code.
   (d = 1, k = 10), Double-DQN TD loss + the model's MSE in one backward.
 - :class:`DuelingDQNLearner` (``dueling_dqn``): the same Q-learning trained at planning depth 0: greedy = argmax
   Q, no environment model (it would go unused; baselines.md §3).
+- ``lm_sarl`` / ``mp_rgl``: V-learning with a one-step lookahead (``sg_dqn_nav.value_baselines.ValueLearner``,
+  the same interface).
 
 Independence of the seeds: the loss is the sum of the per-seed losses (seed s's parameters receive seed s's
 gradient only) and :class:`SeedAdam` is element-wise with a step count per seed, so nothing is shared between
@@ -23,7 +25,7 @@ import warnings
 import torch
 
 from crowd_sim_node.config import SimConfig
-from crowd_sim_node.frames import action_table
+from crowd_sim_node.frames import N_ACTIONS, action_table
 
 from .names import LEARNED_POLICIES
 from .model import DuelingQNetwork, EnvironmentModel, ModelConfig, stack_seeds, unstack_seed
@@ -104,10 +106,11 @@ class _SeedsFlattened(torch.nn.Module):
         super().__init__()
         self.stack, self.seeds = stack, seeds
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
+                *extra: torch.Tensor) -> torch.Tensor:
         S = self.seeds
         out = self.stack(robot.reshape(S, -1, robot.shape[-1]), humans.reshape(S, -1, *humans.shape[1:]),
-                         mask.reshape(S, -1, mask.shape[-1]))
+                         mask.reshape(S, -1, mask.shape[-1]), *(x.reshape(S, -1, *x.shape[1:]) for x in extra))
         return out.reshape(-1, *out.shape[2:])
 
 
@@ -143,6 +146,8 @@ class QLearner:
 
     name = "q_learner"
     uses_env_model = True
+    target_width = N_ACTIONS
+    """The replay memory caches Q_target(s', .) (one value per action)."""
 
     def __init__(self, train_cfg, sim_cfg: SimConfig, seeds: list[int], planning_depth: int) -> None:
         self.cfg, self.sim_cfg = train_cfg, sim_cfg
@@ -224,6 +229,13 @@ class QLearner:
         env.load_state_dict(unstack_seed(self.env_model, s))
         return q.eval(), env.eval()
 
+    def save_seed_checkpoint(self, s: int, path, sim_cfg: SimConfig, info: dict):
+        """Seed index ``s``'s networks as a checkpoint file (what ``evaluate --model`` and ``select`` read)."""
+        from .sgdqn import save_checkpoint
+
+        q, env = self.seed_networks(s)
+        return save_checkpoint(path, q, env, sim_cfg, info)
+
     def seed_state(self, s: int) -> dict:
         return {"q_net": unstack_seed(self.q_net, s), "target_net": unstack_seed(self.target_net, s),
                 "env_model": unstack_seed(self.env_model, s), "optimizer": self.optimizer.seed_state(s)}
@@ -258,8 +270,13 @@ class DuelingDQNLearner(QLearner):
         super().__init__(train_cfg, sim_cfg, seeds, 0)
 
 
-def make_learner(policy: str, train_cfg, sim_cfg: SimConfig, seeds: list[int]) -> QLearner:
-    learners = {"sg_dqn": SGDQNLearner, "dueling_dqn": DuelingDQNLearner}
+def make_learner(policy: str, train_cfg, sim_cfg: SimConfig, seeds: list[int]):
+    """The learner of ``policy`` for these seeds (a :class:`QLearner`, or a value learner of
+    ``sg_dqn_nav.value_baselines`` with the same interface)."""
+    from .value_baselines import LMSARLLearner, MPRGLLearner
+
+    learners = {"sg_dqn": SGDQNLearner, "dueling_dqn": DuelingDQNLearner, "lm_sarl": LMSARLLearner,
+                "mp_rgl": MPRGLLearner}
     if policy not in learners:
         raise ValueError(f"no trainer for policy {policy!r}: trainable policies are {LEARNED_POLICIES}")
     return learners[policy](train_cfg, sim_cfg, seeds)

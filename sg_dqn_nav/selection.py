@@ -20,10 +20,12 @@ from crowd_sim_node.metrics import compute_metrics
 
 from .evaluate import run_batched_episodes
 from .planner import RolloutPlanner
-from .sgdqn import SGDQNPolicy, load_checkpoint, trained_policy
+from .value_baselines import OneStepLookahead
+from .names import VALUE_POLICIES
+from .sgdqn import SGDQNPolicy, checkpoint_policy, load_checkpoint, read_checkpoint, trained_policy
 
 
-def make_batch_policy(planner: RolloutPlanner, actions_goal: torch.Tensor):
+def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, actions_goal: torch.Tensor):
     """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2)."""
     def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32),
@@ -48,14 +50,22 @@ class Candidate:
 
 def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = None, width: int = 10,
                         batch: int = 100) -> dict:
-    """The paper's metrics of a checkpoint on validation cases 0..val_cases-1, with the planner `evaluate`
-    uses: depth ``depth`` (default: 1 for an sg_dqn checkpoint, 0 for a dueling_dqn one), width k."""
-    checkpoint = load_checkpoint(path)
-    if depth is None:
-        depth = 0 if trained_policy(checkpoint) == "dueling_dqn" else 1
-    shipped = SGDQNPolicy(checkpoint, depth=depth, width=width)
+    """The paper's metrics of a checkpoint on validation cases 0..val_cases-1, with the decision `evaluate`
+    uses: for sg_dqn / dueling_dqn the planner at depth ``depth`` (default: 1 for an sg_dqn checkpoint, 0 for a
+    dueling_dqn one) and width k; for lm_sarl / mp_rgl their one-step lookahead."""
+    if checkpoint_policy(read_checkpoint(path)[0]) in VALUE_POLICIES:
+        from .value_baselines import ValueLookaheadPolicy
+
+        shipped = ValueLookaheadPolicy.from_file(path)
+        planner = shipped.lookahead
+    else:
+        checkpoint = load_checkpoint(path)
+        if depth is None:
+            depth = 0 if trained_policy(checkpoint) == "dueling_dqn" else 1
+        shipped = SGDQNPolicy(checkpoint, depth=depth, width=width)
+        planner = shipped.planner
     sim = shipped.checkpoint.sim_config
-    policy = make_batch_policy(shipped.planner, shipped.actions_goal_frame)
+    policy = make_batch_policy(planner, shipped.actions_goal_frame)
     records = []
     for start in range(0, val_cases, batch):
         records += run_batched_episodes(policy, sim, "val", list(range(start, min(val_cases, start + batch))))

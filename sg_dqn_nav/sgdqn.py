@@ -38,12 +38,12 @@ def code_version() -> str:
     return f"{__version__}+{sha}" if sha else __version__
 
 
-def shipped_model(scenario: str) -> Path:
-    """Path of the trained model that ships with the package for ``scenario``."""
-    path = MODELS_DIR / f"sg_dqn_{scenario}.pt"
+def shipped_model(scenario: str, policy: str = "sg_dqn") -> Path:
+    """Path of the trained model of ``policy`` that ships with the package for ``scenario``."""
+    path = MODELS_DIR / f"{policy}_{scenario}.pt"
     if not path.exists():
-        raise FileNotFoundError(f"no shipped model for scenario {scenario!r} at {path}; "
-                                f"train one with `sg-dqn-nav train --scenario {scenario}` and pass --model")
+        raise FileNotFoundError(f"no shipped {policy} model for scenario {scenario!r} at {path}; train one with "
+                                f"`sg-dqn-nav train --policy {policy} --scenario {scenario}` and pass --model")
     return path
 
 
@@ -56,6 +56,18 @@ class Checkpoint:
     meta: dict
 
 
+def checkpoint_header(sim_config: SimConfig) -> dict:
+    """What every checkpoint of a learned policy starts with: format, code version, frame, action space
+    and the simulator it was trained in (SG-DQN's and the value baselines' alike)."""
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "code_version": code_version(),
+        "frame": FRAME,
+        "action_space": action_space_spec(sim_config.robot_v_pref),
+        "sim_config": sim_config.to_dict(),
+    }
+
+
 def save_checkpoint(path: str | Path, q_net: DuelingQNetwork, env_model: EnvironmentModel,
                     sim_config: SimConfig, train_info: dict | None = None, **extra: Any) -> Path:
     """One self-describing file: weights, full config (scenario, frame, action space, reward, network
@@ -63,11 +75,7 @@ def save_checkpoint(path: str | Path, q_net: DuelingQNetwork, env_model: Environ
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
-        "format": CHECKPOINT_FORMAT,
-        "code_version": code_version(),
-        "frame": FRAME,
-        "action_space": action_space_spec(sim_config.robot_v_pref),
-        "sim_config": sim_config.to_dict(),
+        **checkpoint_header(sim_config),
         "model_config": q_net.cfg.to_dict(),
         "q_net": {k: v.detach().clone() for k, v in q_net.state_dict().items()},
         "env_model": {k: v.detach().clone() for k, v in env_model.state_dict().items()},
@@ -80,8 +88,10 @@ def save_checkpoint(path: str | Path, q_net: DuelingQNetwork, env_model: Environ
     return path
 
 
-def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Checkpoint:
-    """Load a checkpoint, refusing one that does not fit with a ValueError that says why."""
+def read_checkpoint(path: str | Path, expect_scenario: str | None = None) -> tuple[dict, SimConfig]:
+    """The raw content of a learned policy's checkpoint and its simulator config, after the checks every
+    checkpoint must pass (readable, our format, our frame and action space, the expected scenario); a
+    ValueError says which failed."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
@@ -101,6 +111,21 @@ def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Che
     if expect_scenario is not None and sim_cfg.scenario != expect_scenario:
         raise ValueError(f"{path} was trained on the {sim_cfg.scenario!r} scenario, not {expect_scenario!r} "
                          f"(pass the matching --model or --scenario)")
+    return data, sim_cfg
+
+
+def checkpoint_policy(data: dict) -> str:
+    """The policy a checkpoint's content was trained as: its ``policy`` entry (value baselines), else
+    ``train_info.policy`` ('sg_dqn' for SG-DQN checkpoints older than that field)."""
+    return data.get("policy") or (data.get("train_info") or {}).get("policy", "sg_dqn")
+
+
+def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Checkpoint:
+    """Load an SG-DQN / dueling-DQN checkpoint, refusing one that does not fit with a ValueError that says why."""
+    data, sim_cfg = read_checkpoint(path, expect_scenario)
+    policy = checkpoint_policy(data)
+    if policy not in ("sg_dqn", "dueling_dqn"):
+        raise ValueError(f"{path} was trained as {policy!r} (a value network, no Q network): use --policy {policy}")
     model_cfg = ModelConfig(**data["model_config"])
     q_net, env_model = DuelingQNetwork(model_cfg), EnvironmentModel(model_cfg)
     try:
@@ -117,7 +142,7 @@ def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Che
 def trained_policy(checkpoint: Checkpoint) -> str:
     """The policy a checkpoint was trained as ('sg_dqn' for checkpoints older than the field)."""
     meta = getattr(checkpoint, "meta", None) or {}
-    return meta.get("train_info", {}).get("policy", "sg_dqn")
+    return checkpoint_policy(meta)
 
 
 class _WorldFramePlan(torch.nn.Module):

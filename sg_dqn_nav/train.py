@@ -37,7 +37,7 @@ from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_re
 
 from .learners import QLearner, make_learner
 from .names import LEARNED_POLICIES
-from .sgdqn import load_checkpoint, save_checkpoint
+from .sgdqn import read_checkpoint
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
 
@@ -51,7 +51,8 @@ class TrainConfig:
     seed: int = 7
     """Seeds network initialisation, replay sampling and exploration (paper: 7, 17, ..., 57)."""
     policy: str = "sg_dqn"
-    """The learned policy: 'sg_dqn' or 'dueling_dqn' (trained at planning depth 0)."""
+    """The learned policy: 'sg_dqn', 'dueling_dqn' (trained at planning depth 0), 'lm_sarl' or 'mp_rgl'
+    (value networks with a one-step lookahead; planning_depth / planning_width do not apply)."""
     episodes: int = 10000
     """Training episodes (paper: 10000)."""
     replay_capacity: int = 100_000
@@ -113,7 +114,7 @@ class ReplayMemory:
               "done", "pred_target")
     CACHE_FIELDS = ("next_target_q", "target_stale")
 
-    def __init__(self, capacity: int, n_humans: int, seeds: int = 1) -> None:
+    def __init__(self, capacity: int, n_humans: int, seeds: int = 1, target_width: int = N_ACTIONS) -> None:
         S = self.seeds = seeds
         self.capacity = capacity
         self.size = [0] * S
@@ -129,9 +130,10 @@ class ReplayMemory:
         self.done = torch.zeros(S, capacity)
         self.pred_target = torch.zeros(S, capacity, n_humans, 5)
         """The humans at t+1 in the goal frame of t: what the environment model must predict."""
-        self.next_target_q = torch.zeros(S, capacity, N_ACTIONS)
-        """Q_target(s', .) per transition, cached: the target network changes only every C episodes, so
-        its values are computed once per transition and copy (:meth:`sync_target_q`), not per minibatch."""
+        self.next_target_q = torch.zeros(S, capacity, target_width)
+        """Q_target(s', .) per transition (value learners: V_target(s'), width 1), cached: the target network
+        changes only every C episodes, so its values are computed once per transition and copy
+        (:meth:`sync_target_q`), not per minibatch."""
         self.target_stale = torch.ones(S, capacity, dtype=torch.bool)
 
     def add(self, world_robot: np.ndarray, world_humans: np.ndarray, action: np.ndarray, reward: np.ndarray,
@@ -291,7 +293,7 @@ class SeedGroupTrainer:
         torch.set_num_threads(cfg.threads)
         self.sim_cfg = sim_cfg or SimConfig.for_scenario(cfg.scenario)
         self.learner = make_learner(cfg.policy, cfg, self.sim_cfg, seeds)
-        self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S)
+        self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S, self.learner.target_width)
         self.sims = BatchCrowdSim(self.sim_cfg, self.S * self.P)
         self.episodes_done, self.elapsed_before = 0, 0.0
         self.timings = timings
@@ -437,14 +439,13 @@ class SeedGroupTrainer:
             run.val_history.append(metrics)
             info = {"episodes": episodes, "seed": run.cfg.seed, "policy": cfg.policy, "val": metrics,
                     "train_config": run.cfg.to_dict(), "wall_time_s": self.wall_time()}
-            q, env = learner.seed_networks(s)
-            save_checkpoint(run.out / "last.pt", q, env, sim_cfg, info)
+            learner.save_seed_checkpoint(s, run.out / "last.pt", sim_cfg, info)
             # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
             shutil.copyfile(run.out / "last.pt", run.out / f"ckpt_{episodes}.pt")
             score = (metrics["success"], metrics["avg_return"])
             if run.best is None or score > tuple(run.best["score"]):
                 run.best = {"score": list(score), "episode": episodes, "val": metrics}
-                save_checkpoint(run.out / "best.pt", q, env, sim_cfg, dict(info, selected_as_best=True))
+                learner.save_seed_checkpoint(s, run.out / "best.pt", sim_cfg, dict(info, selected_as_best=True))
             tmp = run.out / "train_state.tmp"
             torch.save({
                 "format": TRAIN_STATE_FORMAT, "train_config": run.cfg.to_dict(), "learner": learner.seed_state(s),
@@ -593,7 +594,6 @@ def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes:
         prefill = prefill_from_bags(from_bags, SimConfig.for_scenario(scenario), cfg.terminal_transitions)
     bests = train_seeds(cfg, seed_list, outs, resume=resume, progress=progress, prefill=prefill)
     for s, best in zip(seed_list, bests):
-        ck = load_checkpoint(best)
-        print(f"seed {s}: best checkpoint {best} (episode {ck.meta['train_info'].get('episodes')}, "
-              f"val {json.dumps(ck.meta['train_info'].get('val'))})")
+        info = read_checkpoint(best)[0].get("train_info", {})
+        print(f"seed {s}: best checkpoint {best} (episode {info.get('episodes')}, val {json.dumps(info.get('val'))})")
     return bests

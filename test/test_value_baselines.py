@@ -1,0 +1,198 @@
+"""Every learned policy (SG-DQN, dueling DQN, LM-SARL, MP-RGL-Onestep): shapes and masking, invariance to a
+rotation of the whole scene, checkpoint round trip and refusal of another policy's checkpoint; LM-SARL's
+local map on a hand-built crowd; the one-step lookahead against a brute-force loop over the 81 actions."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from crowd_sim_node.config import SimConfig
+from crowd_sim_node.frames import action_table, to_goal_frame
+from crowd_sim_node.reward import compute_reward
+from sg_dqn_nav.learners import make_learner
+from sg_dqn_nav.names import LEARNED_POLICIES, VALUE_POLICIES
+from sg_dqn_nav.policies import make_policy
+from sg_dqn_nav.train import TrainConfig
+from sg_dqn_nav.value_baselines import (
+    LMSARLValue,
+    MPRGLPredictor,
+    MPRGLValue,
+    ValueModelConfig,
+    constant_velocity,
+    load_value_checkpoint,
+    local_map,
+    make_lookahead,
+)
+
+torch.set_num_threads(1)
+SIM = SimConfig.for_scenario("simple")
+
+
+def random_world_state(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    robot = np.array([rng.uniform(-2, 2), rng.uniform(-4, 0), rng.uniform(-1, 1), rng.uniform(-1, 1), 0.3,
+                      rng.uniform(-2, 2), rng.uniform(2, 4), 1.0, math.pi / 2])
+    humans = np.column_stack([rng.uniform(-4, 4, n), rng.uniform(-4, 4, n), rng.uniform(-1, 1, n),
+                              rng.uniform(-1, 1, n), np.full(n, 0.3)])
+    return robot, humans
+
+
+@pytest.fixture(scope="module")
+def checkpoints(tmp_path_factory) -> dict[str, str]:
+    """One untrained-but-random checkpoint per learned policy, written by its learner (as training does)."""
+    out = tmp_path_factory.mktemp("ckpts")
+    paths = {}
+    for policy in LEARNED_POLICIES:
+        learner = make_learner(policy, TrainConfig(policy=policy, planning_depth=0 if policy == "dueling_dqn" else 1),
+                               SIM, [3])
+        paths[policy] = str(learner.save_seed_checkpoint(0, out / f"{policy}.pt", SIM, {"policy": policy}))
+    return paths
+
+
+def value_nets(policy: str):
+    torch.manual_seed(1)
+    cfg = ValueModelConfig(policy=policy)
+    value = (LMSARLValue if policy == "lm_sarl" else MPRGLValue)(cfg)
+    return value, MPRGLPredictor(cfg) if policy == "mp_rgl" else None
+
+
+@pytest.mark.parametrize("policy", VALUE_POLICIES)
+def test_value_networks_take_any_crowd_and_padding_changes_nothing(policy):
+    value, predictor = value_nets(policy)
+    for n in (0, 1, 5, 11):
+        r, h = torch.randn(3, 9), torch.randn(3, n, 5)
+        v = value(r, h, torch.ones(3, n, dtype=torch.bool))
+        assert v.shape == (3,) and torch.isfinite(v).all()
+        padded = torch.cat([h, torch.randn(3, 4, 5) * 5], dim=1)
+        mask = torch.cat([torch.ones(3, n, dtype=torch.bool), torch.zeros(3, 4, dtype=torch.bool)], dim=1)
+        assert torch.allclose(value(r, padded, mask), v, atol=1e-5)
+        if predictor is not None:
+            p = predictor(r, h, torch.ones(3, n, dtype=torch.bool))
+            assert p.shape == (3, n, 5)
+            assert torch.allclose(predictor(r, padded, mask)[:, :n], p, atol=1e-5)
+
+
+@pytest.mark.parametrize("policy", LEARNED_POLICIES)
+def test_every_policy_is_invariant_to_a_rotation_and_translation_of_the_scene(policy, checkpoints):
+    net = make_policy(policy, SIM, checkpoints[policy])
+    rng = np.random.default_rng(4)
+    for _ in range(3):
+        robot, humans = random_world_state(rng, 5)
+        v = net.predict(robot, humans)
+        a = rng.uniform(-math.pi, math.pi)
+        c, s = math.cos(a), math.sin(a)
+        rot = np.array([[c, -s], [s, c]])
+        shift = rng.uniform(-3, 3, 2)
+        r2, h2 = robot.copy(), humans.copy()
+        r2[0:2], r2[2:4], r2[5:7] = rot @ robot[0:2] + shift, rot @ robot[2:4], rot @ robot[5:7] + shift
+        h2[:, 0:2], h2[:, 2:4] = humans[:, 0:2] @ rot.T + shift, humans[:, 2:4] @ rot.T
+        assert np.allclose(net.predict(r2, h2), rot @ v, atol=1e-5)
+
+
+@pytest.mark.parametrize("policy", LEARNED_POLICIES)
+def test_a_checkpoint_round_trips_and_other_policies_refuse_it(policy, checkpoints):
+    net = make_policy(policy, SIM, checkpoints[policy])
+    again = make_policy(policy, SIM, checkpoints[policy])
+    robot, humans = random_world_state(np.random.default_rng(0), 5)
+    assert np.array_equal(net.predict(robot, humans), again.predict(robot, humans))
+    assert net.name == policy
+    refusing = [p for p in LEARNED_POLICIES if p != policy and not {p, policy} <= {"sg_dqn", "dueling_dqn"}]
+    for other in refusing:
+        with pytest.raises(ValueError, match=f"trained as '{policy}'|trained as dueling_dqn"):
+            make_policy(other, SIM, checkpoints[policy])
+    with pytest.raises(ValueError, match="scenario"):
+        make_policy(policy, SimConfig.for_scenario("complex"), checkpoints[policy])
+
+
+def test_value_checkpoints_hold_the_networks_they_were_saved_with(checkpoints):
+    ck = load_value_checkpoint(checkpoints["mp_rgl"], expect_policy="mp_rgl")
+    learner = make_learner("mp_rgl", TrainConfig(policy="mp_rgl"), SIM, [3])
+    for key, value in ck.value_net.state_dict().items():
+        assert torch.equal(value, learner.value_net.state_dict()[key][0])
+    for key, value in ck.predictor.state_dict().items():
+        assert torch.equal(value, learner.predictor.state_dict()[key][0])
+    assert ck.meta["train_info"]["policy"] == "mp_rgl"
+
+
+def test_local_map_on_a_hand_built_crowd():
+    humans = torch.tensor([[
+        [0.0, 0.0, 1.0, 0.0, 0.3],    # 0: walks along +x, so its frame is the input frame
+        [0.5, 0.5, 0.0, 1.0, 0.3],    # 1: cell (x 2, y 2) of human 0; walks along +y
+        [1.5, -0.5, 1.0, 0.0, 0.3],   # 2: cell (3, 1) of human 0
+        [0.2, 0.7, 0.0, 0.5, 0.3],    # 3: cell (2, 2) of human 0, with human 1
+        [10.0, 10.0, 0.0, 0.0, 0.3],  # 4: outside every map
+        [0.6, 0.6, 0.0, 0.0, 0.3],    # 5: padding, would be in cell (2, 2)
+    ]])
+    mask = torch.tensor([[True] * 5 + [False]])
+    om = local_map(humans, mask)[0]
+    assert om.shape == (6, 48)
+    cell = lambda x, y: 3 * (4 * y + x)  # noqa: E731  (3 channels per cell, CrowdNav's 3 * index)
+    m0 = om[0]
+    assert m0[cell(2, 2):cell(2, 2) + 3].tolist() == pytest.approx([1.0, 0.0, 0.75])  # humans 1 and 3: mean vy
+    assert m0[cell(3, 1):cell(3, 1) + 3].tolist() == pytest.approx([1.0, 1.0, 0.0])
+    others = [i for i in range(16) if i not in (4 * 2 + 2, 4 * 1 + 3)]
+    assert all(m0[3 * i:3 * i + 3].abs().sum() == 0 for i in others)
+    # Human 1 walks along +y: human 0 at (-0.5, -0.5) is (-0.5, +0.5) in its frame -> cell (1, 2), and human 0's
+    # velocity (1, 0) is (0, -1) there. Human 3 at (-0.3, +0.2) -> (0.2, 0.3) -> cell (2, 2), velocity (0.5, 0).
+    m1 = om[1]
+    assert m1[cell(1, 2):cell(1, 2) + 3].tolist() == pytest.approx([1.0, 0.0, -1.0], abs=1e-6)
+    assert m1[cell(2, 2):cell(2, 2) + 3].tolist() == pytest.approx([1.0, 0.5, 0.0], abs=1e-6)
+    assert om[4].abs().sum() == 0  # nobody within 2 m of human 4
+    assert om[5].abs().sum() == 0  # padding has no map
+
+
+@pytest.mark.parametrize("policy", VALUE_POLICIES)
+def test_one_step_lookahead_equals_a_brute_force_loop_over_the_81_actions(policy):
+    value, predictor = value_nets(policy)
+    lookahead = make_lookahead(value, predictor, SIM, value.cfg)
+    rng = np.random.default_rng(2)
+    states = [random_world_state(rng, 5) for _ in range(3)]
+    robot = torch.stack([torch.as_tensor(r, dtype=torch.float32) for r, _ in states])
+    humans = torch.stack([torch.as_tensor(h, dtype=torch.float32) for _, h in states])
+    rg, hg = to_goal_frame(robot, humans)
+    mask = torch.ones(3, 5, dtype=torch.bool)
+    with torch.no_grad():
+        batched = lookahead.action_values(rg, hg, mask)
+        actions = torch.as_tensor(action_table(), dtype=torch.float32)
+        gamma = 0.9 ** (SIM.time_step * SIM.robot_v_pref)
+        for b in range(3):
+            r1, h1, m1 = rg[b:b + 1], hg[b:b + 1], mask[b:b + 1]
+            nxt = constant_velocity(h1, SIM.time_step) if predictor is None else predictor(r1, h1, m1)
+            for a in range(81):
+                step = actions[a] * SIM.time_step
+                rew = compute_reward(torch.zeros(2), step, r1[0, 5:7], float(r1[0, 4]), h1[0, :, 0:2],
+                                     nxt[0, :, 0:2], h1[0, :, 4], SIM.reward)
+                succ = r1.clone()
+                succ[0, 0:2], succ[0, 2:4] = step, actions[a]
+                r2, h2 = to_goal_frame(succ, nxt)
+                expected = float(rew.reward) + gamma * float(value(r2, h2, m1)[0])
+                assert float(batched[b, a]) == pytest.approx(expected, abs=1e-4)
+        assert torch.equal(lookahead.plan(rg, hg, mask), batched.argmax(1))
+
+
+@pytest.mark.parametrize("policy", VALUE_POLICIES)
+def test_a_value_learner_trains_through_the_one_trainer_and_resumes_exactly(policy, tmp_path):
+    from sg_dqn_nav.train import train
+
+    # the split point (episode 2) is a target copy and a validation point, as a real interruption resumes from
+    cfg = TrainConfig(policy=policy, episodes=4, val_interval=2, target_update_episodes=2, val_cases=2, batch_size=20,
+                      updates_per_episode=3, parallel_envs=2)
+    train(cfg, tmp_path / "full", progress=False)
+    half = tmp_path / "half"
+    train(TrainConfig(**{**cfg.to_dict(), "episodes": 2}), half, progress=False)
+    state = torch.load(half / "train_state.pt", weights_only=False)
+    state["train_config"]["episodes"] = 4  # continue the same run to 4 episodes
+    torch.save(state, half / "train_state.pt")
+    train(cfg, half, resume=True, progress=False)
+    a = load_value_checkpoint(tmp_path / "full" / "last.pt", expect_policy=policy)
+    b = load_value_checkpoint(half / "last.pt", expect_policy=policy)
+    assert a.meta["train_info"]["episodes"] == 4
+    for key, value in a.value_net.state_dict().items():
+        assert torch.equal(value, b.value_net.state_dict()[key]), key
+    # `select` re-validates a value baseline's checkpoints with its own lookahead
+    from sg_dqn_nav.selection import select_checkpoint
+
+    winner, candidates = select_checkpoint(tmp_path / "full", val_cases=3, top=2)
+    assert winner in candidates and all(c.val["cases"] == 3 for c in candidates)
