@@ -60,6 +60,30 @@ def test_planner_answers_a_state_with_the_policy_command(context):
     assert len(probe.commands) == 1 and len(planner.latencies_ms) == 1
 
 
+@pytest.mark.parametrize("policy", ["lm_sarl", "mp_rgl"])
+def test_planner_runs_the_value_baselines_from_their_checkpoints(context, tmp_path, policy):
+    from sg_dqn_nav.learners import make_learner
+    from sg_dqn_nav.train import TrainConfig
+
+    sim = SimConfig.for_scenario("simple")
+    model = make_learner(policy, TrainConfig(policy=policy), sim, [5]).save_seed_checkpoint(
+        0, tmp_path / f"{policy}.pt", sim, {})
+    planner, probe = _planner(context, policy=policy, model=str(model), lockstep=True), StateProbe(context=context)
+    assert planner.policy.name == policy
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    answer = probe.next_command()
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)
+    twist = spin_future(executor, answer, what="a command")
+    from msg_adapters import humans_to_pointcloud, robot_to_odometry
+
+    robot = odometry_to_robot(robot_to_odometry(ROBOT, 0), ROBOT[5:7], 0.3, 1.0)
+    humans, _ = pointcloud_to_humans(humans_to_pointcloud(HUMANS, 0))
+    expected = make_policy(policy, sim, str(model)).predict(robot, humans)
+    np.testing.assert_allclose(twist_to_velocity(twist, math.pi / 2), expected, atol=1e-6)
+
+
 def test_planner_answers_each_stamp_once_and_waits_for_the_goal(context):
     planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
     executor = executor_with(context, planner, probe)

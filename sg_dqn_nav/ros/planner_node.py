@@ -67,8 +67,8 @@ MAX_WARM_HUMANS = 50
 """Crowd sizes 0..this are answered by prebuilt decisions from the first state on (larger ones run eagerly)."""
 
 PARAMS = (
-    Param("policy", "sg_dqn", "policy: 'sg_dqn' (graph attention + planning), 'dueling_dqn' (d = 0) or 'orca'",
-          one_of(*POLICY_CHOICES)),
+    Param("policy", "sg_dqn", "policy: 'sg_dqn' (graph attention + planning), 'dueling_dqn' (trained at d = 0), "
+          "'lm_sarl', 'mp_rgl' (value network + one-step lookahead) or 'orca'", one_of(*POLICY_CHOICES)),
     Param("model", "", "checkpoint of a learned policy; '' = the shipped model of the scenario"),
     Param("scenario", "simple", "scenario the model was trained for: 'simple' or 'complex'", one_of(*SCENARIOS)),
     Param("planning_depth", -1, "SG-DQN planning depth d; -1 = the policy's default (sg_dqn 1, dueling_dqn 0)",
