@@ -411,13 +411,33 @@ def make_lookahead(value_net: nn.Module, predictor: nn.Module | None, sim: SimCo
                             local_map_cfg=(cfg.cell_num, cfg.cell_size) if cfg.policy == "lm_sarl" else None)
 
 
+class _WorldFrameLookahead(nn.Module):
+    """World-frame state (1, 9), (1, N, 5), mask (1, N) -> chosen action (1,): the frame transform and the whole
+    lookahead as one module, traced per crowd-size bucket like SG-DQN's decision (``sgdqn._TracedBuckets``)."""
+
+    def __init__(self, lookahead: OneStepLookahead) -> None:
+        super().__init__()
+        self.value_net, self.predictor = lookahead.value_net, lookahead.predictor  # parameters, not constants
+        self.lookahead = lookahead
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        rg, hg = to_goal_frame(robot, humans)
+        return self.lookahead.action_values(rg, hg, mask).argmax(dim=1)
+
+
 class ValueLookaheadPolicy:
-    """LM-SARL or MP-RGL-Onestep on a trained checkpoint: world-frame state in, world-frame velocity out."""
+    """LM-SARL or MP-RGL-Onestep on a trained checkpoint: world-frame state in, world-frame velocity out.
+
+    ``predict`` runs a TorchScript trace of the whole decision per crowd-size bucket (5, 10, 20, 50; padded
+    humans are masked out of every softmax, mean, map and reward), as SG-DQN's does; ``warm_up`` builds them."""
 
     def __init__(self, checkpoint: ValueCheckpoint, name: str | None = None) -> None:
+        from .sgdqn import _TracedBuckets
+
         self.checkpoint = checkpoint
         self.lookahead = make_lookahead(checkpoint.value_net, checkpoint.predictor, checkpoint.sim_config,
                                         checkpoint.model_config)
+        self._plan_world = _TracedBuckets(_WorldFrameLookahead(self.lookahead))
         self.actions_goal_frame = self.lookahead.actions
         self._actions_float64 = self.actions_goal_frame.double().numpy()
         self.name = name or checkpoint.policy
@@ -431,6 +451,10 @@ class ValueLookaheadPolicy:
     def reset(self) -> None:
         self.last_action = None
 
+    def warm_up(self, max_humans: int = 50) -> list[int]:
+        """Prebuild the decision for every crowd size up to ``max_humans``; returns the buckets built."""
+        return self._plan_world.warm_up(max_humans)
+
     @torch.no_grad()
     def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """:param robot: (9,) world frame. :param humans: (N, 5) world frame, N >= 0.
@@ -438,8 +462,7 @@ class ValueLookaheadPolicy:
         robot, humans = validate_state(robot, humans)
         r = torch.as_tensor(robot, dtype=torch.float32)[None]
         h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        rg, hg = to_goal_frame(r, h)
-        action = int(self.lookahead.plan(rg, hg, torch.ones(1, h.shape[1], dtype=torch.bool))[0])
+        action = int(self._plan_world(r, h).item())
         self.last_action = action
         return np.asarray(goal_frame_to_world(self._actions_float64[action], robot), dtype=np.float64)
 

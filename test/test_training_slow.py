@@ -37,3 +37,18 @@ def test_short_training_improves_the_greedy_q_policy(tmp_path: Path):
     cases = list(range(30))
     before, after = greedy_val_return(untrained, cases), greedy_val_return(trained, cases)
     assert after > before + 0.2, (before, after)  # seeded run: -1.39 -> 1.32 on this machine (success 0.10 -> 0.47)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["lm_sarl", "mp_rgl", "dueling_dqn"])
+def test_short_training_improves_every_baseline(tmp_path: Path, policy: str):
+    """A seeded 300-episode run of each baseline through the one trainer beats its own untrained network
+    (episode 0's checkpoint) on 30 validation cases, with the decision `evaluate` uses."""
+    from sg_dqn_nav.selection import validate_checkpoint
+
+    cfg = TrainConfig(policy=policy, episodes=300, val_interval=300, target_update_episodes=100, val_cases=10,
+                      seed=7, planning_depth=0 if policy == "dueling_dqn" else 1)
+    train(cfg, tmp_path, progress=False)
+    before = validate_checkpoint(tmp_path / "ckpt_0.pt", 30)
+    after = validate_checkpoint(tmp_path / "last.pt", 30)
+    assert after["avg_return"] > before["avg_return"] + 0.2, (before, after)

@@ -196,3 +196,20 @@ def test_a_value_learner_trains_through_the_one_trainer_and_resumes_exactly(poli
 
     winner, candidates = select_checkpoint(tmp_path / "full", val_cases=3, top=2)
     assert winner in candidates and all(c.val["cases"] == 3 for c in candidates)
+
+
+@pytest.mark.parametrize("policy", VALUE_POLICIES)
+def test_traced_predict_chooses_what_the_eager_lookahead_chooses(policy, checkpoints):
+    """predict() runs a trace per crowd-size bucket with masked padding (N > 50 eagerly): it must decide as the
+    eager lookahead on the unpadded crowd."""
+    net = make_policy(policy, SIM, checkpoints[policy])
+    rng = np.random.default_rng(5)
+    for n in (0, 1, 4, 5, 7, 10, 13, 50, 53):
+        for _ in range(2 if n > 10 else 8):
+            robot, humans = random_world_state(rng, n)
+            net.predict(robot, humans)
+            r, h = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32)[None],
+                                 torch.as_tensor(humans, dtype=torch.float32)[None])
+            eager = net.lookahead.plan(r, h, torch.ones(1, n, dtype=torch.bool))
+            assert net.last_action == int(eager[0]), n
+    assert net._plan_world.built == (5, 10, 20, 50)
