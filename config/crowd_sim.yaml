@@ -1,21 +1,26 @@
-# crowd_sim node (sg_dqn_nav/ros/sim_node.py): the declared defaults. Use with
+# crowd_sim node (sg_dqn_nav/ros/sim_node.py): the declared defaults, generated from CrowdSimSettings
+# (python -m sg_dqn_nav.schema --write config). Use with
 #   crowd_sim --ros-args --params-file config/crowd_sim.yaml -p episodes:=20
 # (-p after the file overrides it). Times: s; the node itself never uses sim time (it is the clock).
 crowd_sim:
   ros__parameters:
-    scenario: simple            # simple = 5 circle-crossing humans; complex = +5 square-crossing
-    phase: test                 # train / val / test (held-out) case family
-    first_case: 0               # episode i runs case first_case + i
-    episodes: 1                 # the node exits (code 0) after this many episodes
-    lockstep: false             # true: step as soon as the command answering the state arrives
-    real_time_factor: 1.0       # lockstep false: one 0.25 s step every 0.25 / real_time_factor wall s
-    cmd_timeout: 1.0            # lockstep: wall s to wait for a command; else: sim s until a command is stale
-    wait_for_subscribers: 1     # start when /odom and /humans each have this many subscribers
-                                # (and, in lockstep, /cmd_vel a publisher); 0 = at once
-    startup_timeout: 0.0        # give up (exit 1) after this many wall s of waiting; 0 = forever
-    publish_markers: true       # RViz MarkerArray on /crowd_sim/markers
-    frame_id: map               # world frame (humans, goal, markers)
-    odom_frame_id: odom         # odometry frame, identical to map here
-    base_frame_id: base_link    # robot body frame (odometry child frame and cmd_vel frame)
-    sim: ""                     # simulator settings "KEY=VALUE;KEY=VALUE" (SimConfig fields, reward.X, orca.X),
-                                # e.g. "timeout_rule=time_limit;reward.goal_radius=0.2"; "" = the scenario's
+    scenario: simple            # 'simple' (5 circle-crossing humans) or 'complex' (+5 square-crossing)
+    phase: test                 # case family: 'train', 'val' or 'test' (held-out cases)
+    first_case: 0               # case id of the first episode; episode i runs case first_case + i
+    episodes: 1                 # number of episodes to run before the node exits (code 0)
+    lockstep: false             # step as soon as the command answering the current state arrives (else step on a
+                                # wall timer, see real_time_factor)
+    real_time_factor: 1.0       # sim seconds per wall second when lockstep is false
+    cmd_timeout: 1.0            # lockstep: wall seconds to wait for a command before stepping with zero velocity;
+                                # otherwise: sim seconds after which a command is stale (robot stops)
+    wait_for_subscribers: 1     # before the first step, wait until /odom and /humans each have this many matched
+                                # subscribers (and, in lockstep, /cmd_vel a publisher); 0 = at once
+    startup_timeout: 0.0        # wall seconds to wait for those subscribers before giving up (exit code 1); 0 waits
+                                # forever
+    publish_markers: true       # publish the RViz MarkerArray on crowd_sim/markers
+    frame_id: map               # world frame of the humans, the goal and the markers
+    odom_frame_id: odom         # frame of the odometry pose (identical to the world frame here)
+    base_frame_id: base_link    # the robot's body frame (odometry child frame, cmd_vel frame)
+    sim: ""                     # simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields,
+                                # reward.X, orca.X), as `sg-dqn-nav evaluate --sim`, e.g.
+                                # 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's defaults

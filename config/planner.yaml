@@ -1,16 +1,20 @@
-# planner node (sg_dqn_nav/ros/planner_node.py): the declared defaults. Against the simulator add
+# planner node (sg_dqn_nav/ros/planner_node.py): the declared defaults, generated from PlannerNodeSettings
+# (python -m sg_dqn_nav.schema --write config). Against the simulator add
 #   -p use_sim_time:=true   (and -p lockstep:=true for a lockstep simulator).
 planner:
   ros__parameters:
-    policy: sg_dqn              # sg_dqn / dueling_dqn / orca
-    model: ""                   # checkpoint; "" = the shipped model of the scenario
-    scenario: simple            # the scenario the model was trained for
-    planning_depth: -1          # SG-DQN depth d; -1 = policy default (sg_dqn 1, dueling_dqn 0)
-    planning_width: 10          # SG-DQN width k
-    robot_radius: 0.3           # m
-    v_pref: 1.0                 # m/s, also the top speed
-    state_timeout: 0.5          # wall s without a new state -> zero velocity
-    goal_tolerance: 0.3         # m; zero velocity closer than this to the goal
-    lockstep: false             # true: answer states only (no control timer, no watchdog zeros)
-    threads: 1                  # torch intra-op threads for sg_dqn / dueling_dqn
-    require_policy: true        # exit at start-up (code 2) if the policy/model cannot be loaded
+    policy: sg_dqn              # 'sg_dqn' (graph attention + planning), 'dueling_dqn' (trained at d = 0),
+                                # 'lm_sarl', 'mp_rgl' (value network + one-step lookahead) or 'orca'
+    model: ""                   # checkpoint of a learned policy; '' = the policy's shipped model of the scenario
+    scenario: simple            # scenario the model was trained for: 'simple' or 'complex'
+    planning_depth: -1          # SG-DQN planning depth d; -1 = the policy's default (sg_dqn 1, dueling_dqn 0)
+    planning_width: 10          # SG-DQN planning width k (actions expanded per level)
+    robot_radius: 0.3           # robot radius, m
+    v_pref: 1.0                 # robot preferred (and top) speed, m/s
+    state_timeout: 0.5          # wall seconds without a new state after which a zero Twist is published
+    goal_tolerance: 0.3         # distance to the goal under which the command is zero, m
+    lockstep: false             # answer states only (no control timer, no watchdog zeros): for a lockstep simulator
+    threads: 1                  # torch intra-op threads for the learned policies (one small decision per step)
+    require_policy: true        # exit at start-up (code 2, one line) when the policy or its model cannot be loaded:
+                                # a robot must not run a planner that is not there; false = stay up, publish zero
+                                # velocity

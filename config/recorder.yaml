@@ -1,8 +1,18 @@
-# recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults.
+# recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults, generated from RecorderSettings
+# (python -m sg_dqn_nav.schema --write config).
 recorder:
   ros__parameters:
-    output_dir: bags            # one MCAP bag folder per episode in here
-    policy: ""                  # policy name for the bag metadata; "" = from /planner/info
-    topics: ["/clock", "odom", "humans", "goal_pose", "crowd_sim/markers", "crowd_sim/step",
-             "crowd_sim/episode", "cmd_vel", "planner/info"]
-    split_grace: 2.0            # wall s after an episode report before its bag is written regardless
+    output_dir: bags            # folder for the bags (created if missing); one sub-folder per episode
+    policy: ""                  # policy name for the bags' metadata; '' = read it from /planner/info
+    topics:                     # topics to record (names of msg_adapters.topics.TOPICS)
+      - /clock
+      - odom
+      - humans
+      - goal_pose
+      - crowd_sim/markers
+      - crowd_sim/step
+      - crowd_sim/episode
+      - cmd_vel
+      - planner/info
+    split_grace: 2.0            # wall seconds after an episode report before its bag is written even if some of its
+                                # messages are still missing

@@ -250,6 +250,34 @@ def test_config_files_hold_the_declared_defaults(node, table):
     assert values == {p.name: p.default for p in table}
 
 
+@pytest.mark.parametrize("node", ["crowd_sim", "planner", "recorder", "player"])
+def test_config_files_are_generated_from_the_settings_classes(node):
+    """One schema: the YAML is what `python -m sg_dqn_nav.schema --write config` writes from the node's settings
+    dataclass (defaults, descriptions), so a knob added there and not here fails this test."""
+    from sg_dqn_nav.schema import config_file_text
+
+    assert (CONFIG / f"{node}.yaml").read_text() == config_file_text(node), \
+        "config/ is stale: run `python -m sg_dqn_nav.schema --write config`"
+
+
+def test_node_parameters_come_from_the_settings_classes():
+    from sg_dqn_nav.planner import PlannerConfig
+    from sg_dqn_nav.ros.planner_node import PlannerNodeSettings
+    from sg_dqn_nav.schema import field_docs
+
+    by_name = {p.name: p for p in PLANNER_PARAMS}
+    assert by_name["planning_width"].default == PlannerConfig().width  # the planner's default, not restated
+    assert by_name["robot_radius"].description == field_docs(PlannerNodeSettings)["robot_radius"]
+    assert by_name["threads"].check(2.5) == "must be an int, got 2.5"
+    assert by_name["threads"].check(0) == "must be > 0, got 0"
+    assert by_name["planning_depth"].check(-2) == "must be >= -1, got -2"
+    assert by_name["policy"].check("lm_sarl") is None
+    sim = {p.name: p for p in SIM_PARAMS}
+    assert "no_such_setting" in sim["sim"].check("no_such_setting=1")
+    assert sim["sim"].check("timeout_rule=time_limit;reward.goal_radius=0.2") is None
+    assert "is required" in {p.name: p for p in PLAYER_PARAMS}["bag"].check("")
+
+
 def _moving(t) -> bool:
     return math.hypot(t.linear.x, t.linear.y) > 0.1
 

@@ -23,6 +23,28 @@ class Param:
     """Returns None if the value is fine, else the reason it is not."""
 
 
+def params_from(cls: type, required: dict[str, str] | None = None) -> tuple[Param, ...]:
+    """The ROS parameters of a settings dataclass (``sg_dqn_nav.schema``): one per field, its default, its
+    docstring as the description, and the class's own check (a value the class refuses is refused).
+
+    :param required: {name: hint} for string parameters that have no usable default ('' is refused with the hint).
+    """
+    from ..schema import check_value, knobs
+
+    required = required or {}
+
+    def check_for(name: str) -> Callable[[Any], str | None]:
+        def check(value) -> str | None:
+            if name in required and not value:
+                return f"is required: {required[name]}"
+            reason = check_value(cls, name, list(value) if isinstance(value, tuple) else value)
+            return None if reason is None else reason.removeprefix(f"{name} ")
+        return check
+
+    return tuple(Param(name, list(default) if isinstance(default, tuple) else default, doc, check_for(name))
+                 for name, default, doc in knobs(cls))
+
+
 def positive(value) -> str | None:
     return None if value > 0 else f"must be > 0, got {value}"
 

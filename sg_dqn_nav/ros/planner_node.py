@@ -43,6 +43,7 @@ import inspect
 import math
 import sys
 import time
+from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -57,7 +58,9 @@ from msg_adapters import topics as T
 
 from ..names import POLICY_NAMES
 from ..policies import make_policy
-from .params import Param, declare_params_or_destroy, non_negative, one_of, positive
+from ..planner import PlannerConfig
+from ..schema import require_non_negative, require_one_of, require_positive
+from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
 POLICY_CHOICES = POLICY_NAMES
@@ -66,24 +69,55 @@ CONTROL_PERIOD_S = 0.25
 MAX_WARM_HUMANS = 50
 """Crowd sizes 0..this are answered by prebuilt decisions from the first state on (larger ones run eagerly)."""
 
-PARAMS = (
-    Param("policy", "sg_dqn", "policy: 'sg_dqn' (graph attention + planning), 'dueling_dqn' (trained at d = 0), "
-          "'lm_sarl', 'mp_rgl' (value network + one-step lookahead) or 'orca'", one_of(*POLICY_CHOICES)),
-    Param("model", "", "checkpoint of a learned policy; '' = the shipped model of the scenario"),
-    Param("scenario", "simple", "scenario the model was trained for: 'simple' or 'complex'", one_of(*SCENARIOS)),
-    Param("planning_depth", -1, "SG-DQN planning depth d; -1 = the policy's default (sg_dqn 1, dueling_dqn 0)",
-          lambda v: None if v >= -1 else f"must be >= -1, got {v}"),
-    Param("planning_width", 10, "SG-DQN planning width k (actions expanded per level)", positive),
-    Param("robot_radius", 0.3, "robot radius, m", positive),
-    Param("v_pref", 1.0, "robot preferred (and top) speed, m/s", positive),
-    Param("state_timeout", 0.5, "wall seconds without a new state after which a zero Twist is published",
-          positive),
-    Param("goal_tolerance", 0.3, "distance to the goal under which the command is zero, m", non_negative),
-    Param("lockstep", False, "answer states only (no control timer, no watchdog zeros): for a lockstep simulator"),
-    Param("threads", 1, "torch intra-op threads for the learned policies (one small decision per step)", positive),
-    Param("require_policy", True, "exit at start-up (code 2, one line) when the policy or its model cannot be "
-          "loaded: a robot must not run a planner that is not there; false = stay up, publish zero velocity"),
-)
+CONFIG_HEADER = """\
+planner node (sg_dqn_nav/ros/planner_node.py): the declared defaults, generated from PlannerNodeSettings
+(python -m sg_dqn_nav.schema --write config). Against the simulator add
+  -p use_sim_time:=true   (and -p lockstep:=true for a lockstep simulator).
+"""
+
+
+@dataclass(frozen=True)
+class PlannerNodeSettings:
+    """The planner node's parameters (the one schema: ROS parameters and config/planner.yaml come from here)."""
+
+    policy: str = "sg_dqn"
+    """'sg_dqn' (graph attention + planning), 'dueling_dqn' (trained at d = 0), 'lm_sarl', 'mp_rgl' (value network +
+    one-step lookahead) or 'orca'"""
+    model: str = ""
+    """checkpoint of a learned policy; '' = the policy's shipped model of the scenario"""
+    scenario: str = "simple"
+    """scenario the model was trained for: 'simple' or 'complex'"""
+    planning_depth: int = -1
+    """SG-DQN planning depth d; -1 = the policy's default (sg_dqn 1, dueling_dqn 0)"""
+    planning_width: int = PlannerConfig.width
+    """SG-DQN planning width k (actions expanded per level)"""
+    robot_radius: float = 0.3
+    """robot radius, m"""
+    v_pref: float = 1.0
+    """robot preferred (and top) speed, m/s"""
+    state_timeout: float = 0.5
+    """wall seconds without a new state after which a zero Twist is published"""
+    goal_tolerance: float = 0.3
+    """distance to the goal under which the command is zero, m"""
+    lockstep: bool = False
+    """answer states only (no control timer, no watchdog zeros): for a lockstep simulator"""
+    threads: int = 1
+    """torch intra-op threads for the learned policies (one small decision per step)"""
+    require_policy: bool = True
+    """exit at start-up (code 2, one line) when the policy or its model cannot be loaded: a robot must not run a
+    planner that is not there; false = stay up, publish zero velocity"""
+
+    def __post_init__(self) -> None:
+        require_one_of("policy", self.policy, POLICY_CHOICES)
+        require_one_of("scenario", self.scenario, SCENARIOS)
+        if self.planning_depth < -1:
+            raise ValueError(f"planning_depth must be >= -1, got {self.planning_depth}")
+        for name in ("planning_width", "robot_radius", "v_pref", "state_timeout", "threads"):
+            require_positive(name, getattr(self, name))
+        require_non_negative("goal_tolerance", self.goal_tolerance)
+
+
+PARAMS = params_from(PlannerNodeSettings)
 
 
 class PolicyUnavailable(RuntimeError):

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
@@ -23,21 +24,41 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from msg_adapters import ns_to_time
 from msg_adapters import topics as T
 
-from .params import Param, declare_params_or_destroy, non_negative
+from ..schema import require_non_negative
+from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
 TICK_S = 0.005
 
-PARAMS = (
-    Param("bag", "", "the bag folder to play (required)",
-          lambda v: None if v else "is required: -p bag:=<folder written by the recorder>"),
-    Param("rate", 1.0, "bag seconds per wall second; 0 = as fast as possible", non_negative),
-    Param("clock", True, "publish /clock from the bag times (a recorded /clock is then skipped)"),
-    Param("topics", [""], "topics to play (resolved names as recorded); [''] = all"),
-    Param("delay", 0.0, "wall seconds to wait before playing (after the subscribers)", non_negative),
-    Param("wait_for_subscribers", 0, "wait until the publishers have this many matched subscriptions "
-                                     "in total before playing", non_negative),
-)
+CONFIG_HEADER = """\
+player node (sg_dqn_nav/ros/player_node.py): the declared defaults, generated from PlayerSettings
+(python -m sg_dqn_nav.schema --write config); set bag:=<folder>.
+"""
+
+
+@dataclass(frozen=True)
+class PlayerSettings:
+    """The player node's parameters (the one schema: ROS parameters and config/player.yaml come from here)."""
+
+    bag: str = ""
+    """the bag folder to play (required)"""
+    rate: float = 1.0
+    """bag seconds per wall second; 0 = as fast as possible"""
+    clock: bool = True
+    """publish /clock from the bag times (a recorded /clock is then skipped)"""
+    topics: tuple[str, ...] = ("",)
+    """topics to play (resolved names as recorded); [''] = all"""
+    delay: float = 0.0
+    """wall seconds to wait before playing (after the subscribers)"""
+    wait_for_subscribers: int = 0
+    """wait until the publishers have this many matched subscriptions in total before playing"""
+
+    def __post_init__(self) -> None:
+        for name in ("rate", "delay", "wait_for_subscribers"):
+            require_non_negative(name, getattr(self, name))
+
+
+PARAMS = params_from(PlayerSettings, required={"bag": "-p bag:=<folder written by the recorder>"})
 
 
 def message_class(type_name: str) -> type:

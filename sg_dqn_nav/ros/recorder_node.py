@@ -50,7 +50,8 @@ from msg_adapters import topics as T
 
 from .. import __version__
 from .bags import PARTIAL_SUFFIX, rosbags_qos, typestore
-from .params import Param, declare_params_or_destroy, positive
+from ..schema import require_positive
+from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
 RECORD_DEPTH = 1000
@@ -62,15 +63,33 @@ def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
         raise RuntimeError(f"{metadata} does not name its storage file {old}")
     metadata.write_text(text.replace(old, new))
 
-PARAMS = (
-    Param("output_dir", "bags", "folder for the bags (created if missing); one sub-folder per episode"),
-    Param("policy", "", "policy name for the bags' metadata; '' = read it from /planner/info"),
-    Param("topics", list(T.RECORDED_TOPICS), "topics to record (names of msg_adapters.topics.TOPICS)",
-          lambda v: None if all(t in T.TOPICS for t in v) and v else f"must be a non-empty subset of "
-                                                                      f"{sorted(T.TOPICS)}, got {list(v)}"),
-    Param("split_grace", 2.0, "wall seconds after an episode report before its bag is written even if "
-                              "some of its messages are still missing", positive),
-)
+CONFIG_HEADER = """\
+recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults, generated from RecorderSettings
+(python -m sg_dqn_nav.schema --write config).
+"""
+
+
+@dataclass(frozen=True)
+class RecorderSettings:
+    """The recorder node's parameters (the one schema: ROS parameters and config/recorder.yaml come from here)."""
+
+    output_dir: str = "bags"
+    """folder for the bags (created if missing); one sub-folder per episode"""
+    policy: str = ""
+    """policy name for the bags' metadata; '' = read it from /planner/info"""
+    topics: tuple[str, ...] = tuple(T.RECORDED_TOPICS)
+    """topics to record (names of msg_adapters.topics.TOPICS)"""
+    split_grace: float = 2.0
+    """wall seconds after an episode report before its bag is written even if some of its messages are still
+    missing"""
+
+    def __post_init__(self) -> None:
+        if not self.topics or not all(t in T.TOPICS for t in self.topics):
+            raise ValueError(f"topics must be a non-empty subset of {sorted(T.TOPICS)}, got {list(self.topics)}")
+        require_positive("split_grace", self.split_grace)
+
+
+PARAMS = params_from(RecorderSettings)
 
 
 @dataclass(order=True)

@@ -36,6 +36,7 @@ metrics table and :func:`main` returns 0.
 from __future__ import annotations
 
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -51,46 +52,73 @@ from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
 
-from .params import Param, declare_params_or_destroy, non_negative, one_of, positive
+from ..schema import require_non_negative, require_one_of, require_positive
+from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
-PARAMS = (
-    Param("scenario", "simple", "'simple' (5 circle-crossing humans) or 'complex' (+5 square-crossing)",
-          one_of(*SCENARIOS)),
-    Param("phase", "test", "case family: 'train', 'val' or 'test' (held-out cases)", one_of(*PHASES)),
-    Param("first_case", 0, "case id of the first episode; episode i runs case first_case + i", non_negative),
-    Param("episodes", 1, "number of episodes to run before the node exits", positive),
-    Param("lockstep", False, "step as soon as the command answering the current state arrives "
-                             "(else step on a wall timer, see real_time_factor)"),
-    Param("real_time_factor", 1.0, "sim seconds per wall second when lockstep is false", positive),
-    Param("cmd_timeout", 1.0, "lockstep: wall seconds to wait for a command before stepping with zero "
-                              "velocity; otherwise: sim seconds after which a command is stale (robot stops)",
-          positive),
-    Param("wait_for_subscribers", 1, "before the first step, wait until /odom and /humans each have this "
-                                     "many matched subscribers (and, in lockstep, /cmd_vel a publisher)",
-          non_negative),
-    Param("startup_timeout", 0.0, "wall seconds to wait for those subscribers before giving up "
-                                  "(exit code 1); 0 waits forever", non_negative),
-    Param("publish_markers", True, "publish the RViz MarkerArray on crowd_sim/markers"),
-    Param("frame_id", "map", "world frame of the humans, the goal and the markers"),
-    Param("odom_frame_id", "odom", "frame of the odometry pose (identical to the world frame here)"),
-    Param("base_frame_id", "base_link", "the robot's body frame (odometry child frame, cmd_vel frame)"),
-    Param("sim", "", "simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields, "
-                     "reward.X, orca.X), as `sg-dqn-nav evaluate --sim`; '' = the scenario's defaults",
-          lambda v: _check_sim_settings(v)),
-)
+CONFIG_HEADER = """\
+crowd_sim node (sg_dqn_nav/ros/sim_node.py): the declared defaults, generated from CrowdSimSettings
+(python -m sg_dqn_nav.schema --write config). Use with
+  crowd_sim --ros-args --params-file config/crowd_sim.yaml -p episodes:=20
+(-p after the file overrides it). Times: s; the node itself never uses sim time (it is the clock).
+"""
+
+
+@dataclass(frozen=True)
+class CrowdSimSettings:
+    """The crowd_sim node's parameters (the one schema: ROS parameters and config/crowd_sim.yaml come from here;
+    the simulator's own settings are ``sim``, parsed by the one parser of ``crowd_sim_node.config``)."""
+
+    scenario: str = "simple"
+    """'simple' (5 circle-crossing humans) or 'complex' (+5 square-crossing)"""
+    phase: str = "test"
+    """case family: 'train', 'val' or 'test' (held-out cases)"""
+    first_case: int = 0
+    """case id of the first episode; episode i runs case first_case + i"""
+    episodes: int = 1
+    """number of episodes to run before the node exits (code 0)"""
+    lockstep: bool = False
+    """step as soon as the command answering the current state arrives (else step on a wall timer, see
+    real_time_factor)"""
+    real_time_factor: float = 1.0
+    """sim seconds per wall second when lockstep is false"""
+    cmd_timeout: float = 1.0
+    """lockstep: wall seconds to wait for a command before stepping with zero velocity; otherwise: sim seconds
+    after which a command is stale (robot stops)"""
+    wait_for_subscribers: int = 1
+    """before the first step, wait until /odom and /humans each have this many matched subscribers (and, in
+    lockstep, /cmd_vel a publisher); 0 = at once"""
+    startup_timeout: float = 0.0
+    """wall seconds to wait for those subscribers before giving up (exit code 1); 0 waits forever"""
+    publish_markers: bool = True
+    """publish the RViz MarkerArray on crowd_sim/markers"""
+    frame_id: str = "map"
+    """world frame of the humans, the goal and the markers"""
+    odom_frame_id: str = "odom"
+    """frame of the odometry pose (identical to the world frame here)"""
+    base_frame_id: str = "base_link"
+    """the robot's body frame (odometry child frame, cmd_vel frame)"""
+    sim: str = ""
+    """simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields, reward.X, orca.X), as
+    `sg-dqn-nav evaluate --sim`, e.g. 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's
+    defaults"""
+
+    def __post_init__(self) -> None:
+        require_one_of("scenario", self.scenario, SCENARIOS)
+        require_one_of("phase", self.phase, PHASES)
+        for name in ("first_case", "wait_for_subscribers", "startup_timeout"):
+            require_non_negative(name, getattr(self, name))
+        for name in ("episodes", "real_time_factor", "cmd_timeout"):
+            require_positive(name, getattr(self, name))
+        sim_config_with("simple", _sim_settings(self.sim), "sim")  # a ValueError that names the bad setting
+
+
+PARAMS = params_from(CrowdSimSettings)
 
 
 def _sim_settings(value: str) -> list[str]:
     return [item for item in value.split(";") if item.strip()]
 
-
-def _check_sim_settings(value: str) -> str | None:
-    try:
-        sim_config_with("simple", _sim_settings(value), "sim")
-    except ValueError as exc:
-        return str(exc)
-    return None
 
 LOCKSTEP_POLL_S = 0.01
 """Wall period of the lockstep watchdog (cmd_timeout checks and the wait for subscribers)."""

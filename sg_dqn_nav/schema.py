@@ -1,0 +1,149 @@
+"""One schema for configuration: a settings dataclass per component, whose fields are its knobs.
+
+A field's name, default and type, and the string literal written under it (its attribute docstring), are the
+knob's name, default, type and description; the class's ``__post_init__`` checks values and raises a
+ValueError that says what is wrong. Everything else is generated from that one place:
+
+- ROS parameters (name, default, description, read-only, the check): ``sg_dqn_nav.ros.params.params_from``;
+- the YAML files under ``config/``: :func:`render_yaml` (``python -m sg_dqn_nav.schema --write config``
+  rewrites them; a test checks them);
+- ``KEY=VALUE`` settings (``--set``, ``--sim``): :func:`parse_value` and :func:`check_value`.
+
+Pure Python (no ROS): the core and the ROS wing share it.
+"""
+from __future__ import annotations
+
+import ast
+import dataclasses
+import functools
+import inspect
+import textwrap
+import typing
+from typing import Any
+
+
+@functools.lru_cache(maxsize=None)
+def field_docs(cls: type) -> dict[str, str]:
+    """{field name: its attribute docstring, whitespace folded} for a dataclass defined in a source file."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs: dict[str, str] = {}
+    for node, following in zip(body, body[1:]):
+        if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+                and isinstance(following, ast.Expr) and isinstance(following.value, ast.Constant)
+                and isinstance(following.value.value, str)):
+            docs[node.target.id] = " ".join(following.value.value.split())
+    return docs
+
+
+def knobs(cls: type) -> list[tuple[str, Any, str]]:
+    """(name, default, description) of every field of the settings dataclass ``cls``, in order; a field
+    without a docstring is a bug in ``cls`` (ValueError)."""
+    docs = field_docs(cls)
+    out = []
+    for f in dataclasses.fields(cls):
+        if f.name not in docs:
+            raise ValueError(f"{cls.__name__}.{f.name} has no docstring: every knob says what it is")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        out.append((f.name, default, docs[f.name]))
+    return out
+
+
+def check_value(cls: type, name: str, value: Any) -> str | None:
+    """None if ``cls`` accepts ``value`` for ``name`` (with every other field at its default), else why not."""
+    hints = typing.get_type_hints(cls)
+    expected = hints.get(name)
+    if expected in (int, float, bool, str):
+        ok = isinstance(value, expected) and not (expected is int and isinstance(value, bool))
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            ok = True
+        if not ok:
+            article = "an" if expected.__name__[0] in "aeiou" else "a"
+            return f"must be {article} {expected.__name__}, got {value!r}"
+    try:
+        cls(**{name: value})
+    except ValueError as exc:
+        return str(exc)
+    return None
+
+
+# Checks for __post_init__: each raises a ValueError that names the knob and says what it must be.
+def require_positive(name: str, value) -> None:
+    if not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value}")
+
+
+def require_non_negative(name: str, value) -> None:
+    if not value >= 0:
+        raise ValueError(f"{name} must be >= 0, got {value}")
+
+
+def require_one_of(name: str, value, choices) -> None:
+    if value not in choices:
+        raise ValueError(f"{name} must be one of {list(choices)}, got {value!r}")
+
+
+def _yaml_scalar(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"' if value == "" or any(c in value for c in ":#{}[],&*?|<>=!%@`'\"") else value
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_yaml_scalar(v) for v in value) + "]"
+    return repr(value)
+
+
+def render_yaml(node: str, cls: type, header: str, comment_column: int = 32, width: int = 116) -> str:
+    """The ROS 2 parameter file of ``node``: ``header`` (comment lines), then every knob of ``cls`` at its
+    default with its description as a (wrapped) comment."""
+    lines = [f"# {line}".rstrip() for line in header.strip().splitlines()]
+    lines += [f"{node}:", "  ros__parameters:"]
+    for name, default, doc in knobs(cls):
+        entry = f"    {name}: {_yaml_scalar(default)}"
+        block = isinstance(default, (list, tuple)) and len(entry) + 2 > comment_column
+        if block:  # a long list: one item per line under its key
+            entry = f"    {name}:"
+        pad = max(comment_column, len(entry) + 2)
+        wrapped = textwrap.wrap(doc, width=max(30, width - pad - 2))
+        lines.append(entry.ljust(pad) + "# " + wrapped[0])
+        lines += [" " * pad + "# " + rest for rest in wrapped[1:]]
+        if block:
+            lines += [f"      - {_yaml_scalar(item)}" for item in default]
+    return "\n".join(lines) + "\n"
+
+
+#: The parameter files under config/: node name -> (module, settings class, header). Imported lazily: the ROS
+#: nodes' settings live beside the nodes.
+CONFIG_FILES = {
+    "crowd_sim": ("sg_dqn_nav.ros.sim_node", "CrowdSimSettings"),
+    "planner": ("sg_dqn_nav.ros.planner_node", "PlannerNodeSettings"),
+    "recorder": ("sg_dqn_nav.ros.recorder_node", "RecorderSettings"),
+    "player": ("sg_dqn_nav.ros.player_node", "PlayerSettings"),
+}
+
+
+def config_file_text(node: str) -> str:
+    """The generated text of ``config/<node>.yaml``."""
+    import importlib
+
+    module_name, cls_name = CONFIG_FILES[node]
+    module = importlib.import_module(module_name)
+    return render_yaml(node, getattr(module, cls_name), module.CONFIG_HEADER)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import argparse
+    from pathlib import Path
+
+    parser = argparse.ArgumentParser(description="write the ROS parameter files generated from the settings classes")
+    parser.add_argument("--write", type=Path, metavar="DIR", required=True, help="folder (the repo's config/)")
+    args = parser.parse_args(argv)
+    for node in CONFIG_FILES:
+        path = args.write / f"{node}.yaml"
+        path.write_text(config_file_text(node))
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
