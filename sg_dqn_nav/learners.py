@@ -72,6 +72,15 @@ class SeedAdam:
     def zero_grad(self) -> None:
         self.flat_grad.zero_()
 
+    def minimize(self, per_seed_loss: torch.Tensor, active: torch.Tensor) -> None:
+        """One step on the sum of the active seeds' losses ((S,)): seed s's parameters get seed s's gradient
+        only, inactive seeds get a zero gradient and are left out of the step."""
+        self.zero_grad()
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=_LAYOUT_WARNING)
+            (per_seed_loss * active).sum().backward()
+        self.step(active)
+
     @torch.no_grad()
     def step(self, active: torch.Tensor | None = None) -> None:
         """One Adam step for the seeds in ``active`` ((S,) bool; default all)."""
@@ -204,11 +213,7 @@ class QLearner:
             total = total + m_l
         else:
             m_l = torch.full_like(q_l, math.nan)
-        self.optimizer.zero_grad()
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=_LAYOUT_WARNING)
-            (total * active).sum().backward()  # inactive seeds: zero gradient, and SeedAdam skips them
-        self.optimizer.step(active)
+        self.optimizer.minimize(total, active)
         return torch.stack([q_l.detach(), m_l.detach()], dim=1)
 
     @torch.no_grad()

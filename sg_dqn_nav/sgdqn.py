@@ -231,7 +231,37 @@ class _TracedBuckets:
         return self._trace(size)(robot, humans, mask)
 
 
-class SGDQNPolicy:
+class TracedDecisionPolicy:
+    """What every learned policy's ``predict`` shares: validate the world-frame state, run the traced decision
+    of its crowd-size bucket (``self._plan_world``, a :class:`_TracedBuckets`), and turn the chosen action of
+    the float32 goal-frame table into a world-frame velocity. Subclasses set ``_plan_world``,
+    ``actions_goal_frame``, ``_actions_float64`` and ``name``."""
+
+    _plan_world: _TracedBuckets
+    last_action: int | None = None
+
+    def reset(self) -> None:
+        self.last_action = None
+
+    def warm_up(self, max_humans: int = DECISION_BUCKETS[-1]) -> list[int]:
+        """Prebuild the decision for every crowd size up to ``max_humans`` (a few seconds), so that no
+        decision pays a build later; returns the crowd-size buckets built."""
+        return self._plan_world.warm_up(max_humans)
+
+    @torch.no_grad()
+    def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        """:param robot: (9,) world frame. :param humans: (N, 5) world frame, N >= 0.
+        :return: (2,) world-frame velocity, m/s."""
+        robot, humans = validate_state(robot, humans)
+        r = torch.as_tensor(robot, dtype=torch.float32)[None]
+        h = torch.as_tensor(humans, dtype=torch.float32)[None]
+        action = int(self._plan_world(r, h).item())
+        self.last_action = action
+        world = goal_frame_to_world(self._actions_float64[action], robot)
+        return np.asarray(world, dtype=np.float64)
+
+
+class SGDQNPolicy(TracedDecisionPolicy):
     """SG-DQN (depth >= 1) or the plain dueling DQN (depth 0) on a trained checkpoint.
 
     ``predict`` transforms the world-frame state into the goal-aligned frame, plans, and returns
@@ -259,26 +289,6 @@ class SGDQNPolicy:
     def from_file(cls, path: str | Path, depth: int = 1, width: int = 10,
                   expect_scenario: str | None = None, name: str | None = None) -> "SGDQNPolicy":
         return cls(load_checkpoint(path, expect_scenario), depth=depth, width=width, name=name)
-
-    def reset(self) -> None:
-        self.last_action = None
-
-    def warm_up(self, max_humans: int = DECISION_BUCKETS[-1]) -> list[int]:
-        """Prebuild the decision for every crowd size up to ``max_humans`` (a few seconds), so that no
-        decision pays a build later; returns the crowd-size buckets built."""
-        return self._plan_world.warm_up(max_humans)
-
-    @torch.no_grad()
-    def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        """:param robot: (9,) world frame. :param humans: (N, 5) world frame, N >= 0.
-        :return: (2,) world-frame velocity, m/s."""
-        robot, humans = validate_state(robot, humans)
-        r = torch.as_tensor(robot, dtype=torch.float32)[None]
-        h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        action = int(self._plan_world(r, h).item())
-        self.last_action = action
-        world = goal_frame_to_world(self._actions_float64[action], robot)
-        return np.asarray(world, dtype=np.float64)
 
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:

@@ -32,7 +32,6 @@ Inputs are the goal-aligned frame of ``crowd_sim_node.frames`` (robot (..., 9), 
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -41,12 +40,14 @@ import torch
 from torch import nn
 
 from crowd_sim_node.config import RewardConfig, SimConfig
-from crowd_sim_node.frames import action_table, goal_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import action_table, to_goal_frame
 from crowd_sim_node.reward import compute_reward
 
+from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
 from .names import VALUE_POLICIES
 from .policy import validate_state
+from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -350,8 +351,6 @@ def save_value_checkpoint(path: str | Path, value_net: nn.Module, predictor: nn.
                           sim_config: SimConfig, train_info: dict | None = None) -> Path:
     """One self-describing file like SG-DQN's (``sg_dqn_nav.sgdqn.save_checkpoint``), with ``policy`` naming
     the baseline and its value network (and predictor) instead of Q and the environment model."""
-    from .sgdqn import checkpoint_header
-
     cfg: ValueModelConfig = value_net.cfg
     payload = {
         **checkpoint_header(sim_config),
@@ -373,8 +372,6 @@ def load_value_checkpoint(path: str | Path, expect_scenario: str | None = None,
                           expect_policy: str | None = None) -> ValueCheckpoint:
     """Load an LM-SARL / MP-RGL checkpoint; a ValueError says why one does not fit (another policy's file,
     another scenario, other sizes)."""
-    from .sgdqn import checkpoint_policy, read_checkpoint
-
     data, sim_cfg = read_checkpoint(path, expect_scenario)
     policy = checkpoint_policy(data)
     if policy not in VALUE_POLICIES:
@@ -425,15 +422,13 @@ class _WorldFrameLookahead(nn.Module):
         return self.lookahead.action_values(rg, hg, mask).argmax(dim=1)
 
 
-class ValueLookaheadPolicy:
+class ValueLookaheadPolicy(TracedDecisionPolicy):
     """LM-SARL or MP-RGL-Onestep on a trained checkpoint: world-frame state in, world-frame velocity out.
 
     ``predict`` runs a TorchScript trace of the whole decision per crowd-size bucket (5, 10, 20, 50; padded
     humans are masked out of every softmax, mean, map and reward), as SG-DQN's does; ``warm_up`` builds them."""
 
     def __init__(self, checkpoint: ValueCheckpoint, name: str | None = None) -> None:
-        from .sgdqn import _TracedBuckets
-
         self.checkpoint = checkpoint
         self.lookahead = make_lookahead(checkpoint.value_net, checkpoint.predictor, checkpoint.sim_config,
                                         checkpoint.model_config)
@@ -447,24 +442,6 @@ class ValueLookaheadPolicy:
     def from_file(cls, path: str | Path, expect_scenario: str | None = None,
                   expect_policy: str | None = None) -> "ValueLookaheadPolicy":
         return cls(load_value_checkpoint(path, expect_scenario, expect_policy))
-
-    def reset(self) -> None:
-        self.last_action = None
-
-    def warm_up(self, max_humans: int = 50) -> list[int]:
-        """Prebuild the decision for every crowd size up to ``max_humans``; returns the buckets built."""
-        return self._plan_world.warm_up(max_humans)
-
-    @torch.no_grad()
-    def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        """:param robot: (9,) world frame. :param humans: (N, 5) world frame, N >= 0.
-        :return: (2,) world-frame velocity, m/s."""
-        robot, humans = validate_state(robot, humans)
-        r = torch.as_tensor(robot, dtype=torch.float32)[None]
-        h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        action = int(self._plan_world(r, h).item())
-        self.last_action = action
-        return np.asarray(goal_frame_to_world(self._actions_float64[action], robot), dtype=np.float64)
 
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
@@ -496,8 +473,6 @@ class ValueLearner:
     """The replay memory caches V_target(s') (one number per transition)."""
 
     def __init__(self, train_cfg, sim_cfg: SimConfig, seeds: list[int]) -> None:
-        from .learners import SeedAdam, _SeedsFlattened
-
         self.cfg, self.sim_cfg = train_cfg, sim_cfg
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
@@ -538,8 +513,6 @@ class ValueLearner:
 
     def update(self, batch: dict[str, torch.Tensor], active: torch.Tensor) -> torch.Tensor:
         """One minibatch step for the active seeds; returns the losses (S, 2): TD, predictor (NaN if none)."""
-        from .learners import _LAYOUT_WARNING, model_loss
-
         v = self.value_net(batch["robot"], batch["humans"], batch["mask"])  # (S, B)
         target = batch["reward"] + self.step_discount * (1.0 - batch["done"]) * batch["next_target_q"][..., 0]
         v_loss = ((target - v) ** 2).mean(dim=-1)
@@ -549,11 +522,7 @@ class ValueLearner:
             total = total + p_loss
         else:
             p_loss = torch.full_like(v_loss, math.nan)
-        self.optimizer.zero_grad()
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message=_LAYOUT_WARNING)
-            (total * active).sum().backward()
-        self.optimizer.step(active)
+        self.optimizer.minimize(total, active)
         return torch.stack([v_loss.detach(), p_loss.detach()], dim=1)
 
     @torch.no_grad()
