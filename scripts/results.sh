@@ -16,7 +16,13 @@ for scenario in simple complex; do
   sg-dqn-nav table --scenario "$scenario" --cases 1000 --first-case 0 --json-dir outputs/oldsim --no-progress \
     "${OLD[@]}" | tee "outputs/table_oldsim_$scenario.txt"
 done
+# the ablation row: the SG-DQN model without planning (d = 0)
+for scenario in simple complex; do
+  sg-dqn-nav evaluate --policy sg_dqn --planning-depth 0 --scenario "$scenario" --cases 1000 --no-progress \
+    --json "outputs/fidelity/sg_dqn_d0_$scenario.json" | tee "outputs/ablation_sg_dqn_d0_$scenario.txt"
+done
 python benchmarks/paired_outcomes.py outputs/oldsim outputs/fidelity | tee outputs/paired_outcomes.txt
+python benchmarks/bench_methods.py | tee outputs/bench_methods.txt
 python benchmarks/replay_reference.py | tee outputs/replay_reference.txt
 python benchmarks/bench_sim.py | tee outputs/bench_sim.txt
 python benchmarks/bench_planner.py --model sg_dqn_nav/models/sg_dqn_complex.pt | tee outputs/bench_planner.txt
