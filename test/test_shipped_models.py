@@ -12,20 +12,36 @@ from sg_dqn_nav.sgdqn import shipped_model
 torch.set_num_threads(1)
 
 
-@pytest.mark.parametrize("scenario", ["simple", "complex"])
-def test_shipped_model_is_small_and_self_describing(scenario):
-    path = shipped_model(scenario)
+from sg_dqn_nav.names import LEARNED_POLICIES  # noqa: E402
+from sg_dqn_nav.sgdqn import MODELS_DIR, read_checkpoint  # noqa: E402
+
+#: Every model file that ships: (policy, scenario). SG-DQN's two must be there; the baselines' are checked
+#: when present (docs/results.md says which ship).
+SHIPPED = sorted({tuple(p.stem.rsplit("_", 1)) for p in MODELS_DIR.glob("*.pt")})
+
+
+def test_the_sg_dqn_models_ship_and_nothing_else_is_in_the_models_folder():
+    assert {("sg_dqn", "simple"), ("sg_dqn", "complex")} <= set(SHIPPED)
+    for policy, scenario in SHIPPED:
+        assert policy in LEARNED_POLICIES and scenario in ("simple", "complex"), (policy, scenario)
+
+
+@pytest.mark.parametrize("policy,scenario", SHIPPED)
+def test_shipped_model_is_small_and_self_describing(policy, scenario):
+    path = shipped_model(scenario, policy)
     assert path.stat().st_size < 5 * 1024 * 1024
-    policy = make_policy("sg_dqn", SimConfig.for_scenario(scenario))  # the default model of the scenario
-    meta = policy.checkpoint.meta
-    assert meta["sim_config"]["scenario"] == scenario
-    assert meta["train_info"]["episodes"] >= 1000 and "val" in meta["train_info"]
+    net = make_policy(policy, SimConfig.for_scenario(scenario))  # the default model of the scenario
+    data, _ = read_checkpoint(path)
+    assert data["sim_config"]["scenario"] == scenario
+    info = data["train_info"]
+    assert info.get("policy", "sg_dqn") == policy and net.name == policy
+    assert info["episodes"] >= 1000 and "val" in info
 
 
-@pytest.mark.parametrize("scenario", ["simple", "complex"])
-def test_shipped_sg_dqn_navigates_test_cases(scenario):
+@pytest.mark.parametrize("policy,scenario", SHIPPED)
+def test_shipped_models_navigate_test_cases(policy, scenario):
     cfg = SimConfig.for_scenario(scenario)
-    metrics, _ = evaluate(make_policy("sg_dqn", cfg), cfg, first_case=0, cases=20, progress=False)
+    metrics, _ = evaluate(make_policy(policy, cfg), cfg, first_case=0, cases=20, progress=False)
     assert metrics["success"] >= 0.8, metrics
 
 
