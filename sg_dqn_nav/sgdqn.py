@@ -243,6 +243,14 @@ class TracedDecisionPolicy:
     def reset(self) -> None:
         self.last_action = None
 
+    @staticmethod
+    def _goal_frame_batch(robot: np.ndarray, humans: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One validated world-frame state as a goal-frame batch of one: robot (1, 9), humans (1, N, 5), mask."""
+        robot, humans = validate_state(robot, humans)
+        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32)[None],
+                               torch.as_tensor(humans, dtype=torch.float32)[None])
+        return rg, hg, torch.ones(1, hg.shape[1], dtype=torch.bool)
+
     def warm_up(self, max_humans: int = DECISION_BUCKETS[-1]) -> list[int]:
         """Prebuild the decision for every crowd size up to ``max_humans`` (a few seconds), so that no
         decision pays a build later; returns the crowd-size buckets built."""
@@ -293,9 +301,6 @@ class SGDQNPolicy(TracedDecisionPolicy):
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """Robot-row attention weights of the first graph layer, (1 + N,) [self, humans...]."""
-        robot, humans = validate_state(robot, humans)
-        r = torch.as_tensor(robot, dtype=torch.float32)[None]
-        h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        rg, hg = to_goal_frame(r, h)
-        _, att = self.checkpoint.q_net(rg, hg, torch.ones(1, h.shape[1], dtype=torch.bool), return_attention=True)
+        rg, hg, mask = self._goal_frame_batch(robot, humans)
+        _, att = self.checkpoint.q_net(rg, hg, mask, return_attention=True)
         return att[0][0, 0].numpy()

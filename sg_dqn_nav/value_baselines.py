@@ -46,7 +46,6 @@ from crowd_sim_node.reward import compute_reward
 from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
 from .names import VALUE_POLICIES
-from .policy import validate_state
 from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
 
@@ -220,13 +219,18 @@ class RGLGraph(nn.Module):
         self.w_layers = nn.ParameterList(nn.Parameter(torch.randn(E, E).expand(*lead, E, E).clone())
                                          for _ in range(cfg.rgl_layers))
 
-    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    def similarity(self, robot: torch.Tensor, humans: torch.Tensor,
+                   mask: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(X (..., 1 + N, E), A (..., 1 + N, 1 + N)): the node features and the similarity matrix."""
         if not self.cfg.use_heading:
             robot = torch.cat([robot[..., :8], torch.zeros_like(robot[..., 8:])], dim=-1)
         X = torch.cat([self.w_r(robot)[..., None, :], self.w_h(humans)], dim=-2)
         valid = torch.cat([mask.new_ones(*mask.shape[:-1], 1), mask], dim=-1)  # (..., 1 + N)
         logits = _seed_matmul(X, self.w_a) @ X.transpose(-1, -2)
-        A = _masked_softmax(logits, valid[..., None, :].expand(logits.shape))
+        return X, _masked_softmax(logits, valid[..., None, :].expand(logits.shape))
+
+    def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        X, A = self.similarity(robot, humans, mask)
         H = X
         for w in self.w_layers:
             H = torch.relu(_seed_matmul(A @ H, w)) + H
@@ -446,19 +450,12 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """LM-SARL's attention over [self, humans...] (self = 0), (1 + N,); MP-RGL: the robot row of A."""
-        robot, humans = validate_state(robot, humans)
-        r = torch.as_tensor(robot, dtype=torch.float32)[None]
-        h = torch.as_tensor(humans, dtype=torch.float32)[None]
-        rg, hg = to_goal_frame(r, h)
-        mask = torch.ones(1, h.shape[1], dtype=torch.bool)
+        rg, hg, mask = self._goal_frame_batch(robot, humans)
         net = self.checkpoint.value_net
         if isinstance(net, LMSARLValue):
             _, w = net(rg, hg, mask, return_attention=True)
             return np.concatenate([[0.0], w[0].numpy()])
-        graph = net.graph
-        rr = rg if graph.cfg.use_heading else torch.cat([rg[..., :8], torch.zeros_like(rg[..., 8:])], -1)
-        X = torch.cat([graph.w_r(rr)[..., None, :], graph.w_h(hg)], dim=-2)
-        return torch.softmax((X @ graph.w_a @ X.transpose(-1, -2))[0, 0], dim=-1).numpy()
+        return net.graph.similarity(rg, hg, mask)[1][0, 0].numpy()
 
 
 # ---------------------------------------------------------------------------------------------------
