@@ -180,16 +180,24 @@ class SimConfig:
         return SimConfig(**data)
 
 
+def parse_setting(kind: type, text: str):
+    """``text`` as a value of the field type ``kind`` (bool, int, float, str), or a ValueError that says why."""
+    if kind is bool:
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"needs true or false, got {text!r}")
+        return text.lower() in ("true", "1")
+    try:
+        return kind(text)
+    except ValueError:
+        raise ValueError(f"needs {'an' if kind is int else 'a'} {kind.__name__}, got {text!r}") from None
+
+
 def typed_setting(key: str, value: str, kind: type, flag: str):
     """``value`` (text) as ``kind`` (bool, int, float, str), or a ValueError naming ``flag`` and ``key``."""
-    if kind is bool:
-        if value.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"{flag} {key} needs true or false, got {value!r}")
-        return value.lower() in ("true", "1")
     try:
-        return kind(value)
-    except ValueError:
-        raise ValueError(f"{flag} {key} needs {'an' if kind is int else 'a'} {kind.__name__}, got {value!r}") from None
+        return parse_setting(kind, value)
+    except ValueError as exc:
+        raise ValueError(f"{flag} {key} {exc}") from None
 
 
 def sim_config_with(scenario: str, settings: list[str], flag: str = "--sim") -> SimConfig:

@@ -7,6 +7,8 @@ import sys
 from pathlib import Path
 
 from .names import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
+from .schema import add_flags
+from .settings import PlannerConfig, TrainConfig
 
 
 def _cmd_orca(args: argparse.Namespace) -> int:
@@ -265,8 +267,6 @@ def _parse_overrides(items: list[str]) -> dict:
 
     from crowd_sim_node.config import typed_setting
 
-    from .train import TrainConfig
-
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     out: dict = {}
     for item in items:
@@ -322,9 +322,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "seed); one episode per crowd, the scenario's settings")
     p.add_argument("--model", default=None, help="checkpoint file for learned policies (default: shipped model)")
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
-    p.add_argument("--planning-depth", type=_non_negative_int, default=None,
-                   help="SG-DQN planning depth d (default 1; 0 = greedy Q)")
-    p.add_argument("--planning-width", type=_positive_int, default=10, help="SG-DQN planning width k (default 10)")
+    add_flags(p, PlannerConfig, {"depth": "--planning-depth", "width": "--planning-width"}, unset=("depth", "width"),
+              default_note={"depth": "default 1 for sg_dqn; dueling_dqn is always 0; lm_sarl / mp_rgl take none"})
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
@@ -363,12 +362,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="several seeds trained at once in one process (e.g. the paper's 7 17 27 37 47 57), "
                         "each into OUT/seed_<N>/")
     p.add_argument("--out", required=True, help="output folder: best.pt, last.pt, train_state.pt, logs, curves")
-    p.add_argument("--episodes", type=_positive_int, default=None, help="training episodes (default 10000)")
+    add_flags(p, TrainConfig, {"episodes": "--episodes"}, unset=("episodes",))
     p.add_argument("--resume", action="store_true",
                    help="continue exactly from OUT/train_state.pt (with --seeds: every OUT/seed_<N>/train_state.pt)")
-    p.add_argument("--parallel-envs", type=_positive_int, default=None,
-                   help="episodes per seed collected in one round (default 4; 1 = the paper's sequential loop)")
-    p.add_argument("--threads", type=_positive_int, default=None, help="torch intra-op threads (default 1)")
+    # Not given (None): the config's value, which --resume takes from the run's saved config.
+    add_flags(p, TrainConfig, {"parallel_envs": "--parallel-envs", "threads": "--threads"},
+              unset=("parallel_envs", "threads"))
     p.add_argument("--from-bags", default=None, metavar="DIR",
                    help="prefill the replay memory (Q and environment model) with the episodes recorded in DIR")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",

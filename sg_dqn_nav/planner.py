@@ -16,8 +16,6 @@ Everything runs on batches: one Q forward and one environment-model forward per 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import torch
 
 from crowd_sim_node.config import RewardConfig
@@ -25,24 +23,7 @@ from crowd_sim_node.frames import to_goal_frame
 from crowd_sim_node.reward import compute_reward
 
 from .model import DuelingQNetwork, EnvironmentModel
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    depth: int = 1
-    """Planning depth d (paper: 1); 0 = greedy Q (dueling DQN)."""
-    width: int = 10
-    """Planning width k (paper: 10)."""
-    discount: float = 0.9 ** 0.25
-    """Per-step discount gamma^(dt * v_pref) = 0.9^0.25 ~ 0.974."""
-    time_step: float = 0.25
-    """s."""
-    terminal_mask: bool = True
-    """Do not bootstrap past a predicted collision or arrival (the reference code does)."""
-
-    def __post_init__(self) -> None:
-        if self.depth < 0 or self.width < 1:
-            raise ValueError(f"planning depth must be >= 0 and width >= 1, got d={self.depth}, k={self.width}")
+from .settings import PlannerConfig
 
 
 class RolloutPlanner:

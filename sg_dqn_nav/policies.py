@@ -8,17 +8,18 @@ from crowd_sim_node.config import SimConfig
 from .names import LEARNED_POLICIES, POLICY_NAMES, VALUE_POLICIES
 from .orca_policy import OrcaPolicy
 from .policy import Policy
+from .settings import PlannerConfig
 
 
 def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
-                planning_depth: int | None = None, planning_width: int = 10) -> Policy:
+                planning_depth: int | None = None, planning_width: int | None = None) -> Policy:
     """Build the policy ``name`` for the simulator config ``cfg``.
 
     :param model: a checkpoint for learned policies (default: the policy's shipped model of the scenario,
         ``sg_dqn_nav/models/<policy>_<scenario>.pt``).
     :param planning_depth: SG-DQN planning depth d (default 1 for sg_dqn; dueling_dqn is always 0; an sg_dqn
         checkpoint at depth 0 is the "SG-DQN evaluated at d = 0" ablation).
-    :param planning_width: planning width k (default 10).
+    :param planning_width: planning width k (default ``PlannerConfig.width``, 10).
     """
     if name == "orca":
         if model:
@@ -28,7 +29,7 @@ def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
         from .sgdqn import shipped_model
         from .value_baselines import ValueLookaheadPolicy
 
-        if planning_depth not in (None, 1) or planning_width != 10:
+        if planning_depth not in (None, 1) or planning_width not in (None, PlannerConfig.width):
             raise ValueError(f"{name} decides by a one-step lookahead over all 81 actions: it takes no "
                              f"--planning-depth / --planning-width")
         path = model or shipped_model(cfg.scenario, name)
@@ -40,6 +41,7 @@ def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
         if name == "dueling_dqn" and planning_depth not in (None, 0):
             raise ValueError("dueling_dqn is SG-DQN at planning depth 0; use --policy sg_dqn for depth > 0")
         path = model or shipped_model(cfg.scenario, name)
-        return SGDQNPolicy.from_file(path, depth=depth, width=planning_width,
+        width = PlannerConfig.width if planning_width is None else planning_width
+        return SGDQNPolicy.from_file(path, depth=depth, width=width,
                                      expect_scenario=cfg.scenario, name=name)
     raise ValueError(f"unknown policy {name!r}: choose one of {POLICY_NAMES}")

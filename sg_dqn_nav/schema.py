@@ -7,7 +7,8 @@ ValueError that says what is wrong. Everything else is generated from that one p
 - ROS parameters (name, default, description, read-only, the check): ``sg_dqn_nav.ros.params.params_from``;
 - the YAML files under ``config/``: :func:`render_yaml` (``python -m sg_dqn_nav.schema --write config``
   rewrites them; a test checks them);
-- ``KEY=VALUE`` settings (``--set``, ``--sim``): :func:`parse_value` and :func:`check_value`.
+- command-line flags (type, default, help, the check): :func:`add_flags`;
+- ``KEY=VALUE`` settings (``--set``, ``--sim``): :func:`check_value`.
 
 Pure Python (no ROS): the core and the ROS wing share it.
 """
@@ -24,10 +25,14 @@ from typing import Any
 
 @functools.lru_cache(maxsize=None)
 def field_docs(cls: type) -> dict[str, str]:
-    """{field name: its attribute docstring, whitespace folded} for a dataclass defined in a source file."""
+    """{field name: its attribute docstring, whitespace folded} for a dataclass defined in a source file; a
+    subclass inherits its bases' docstrings and may restate them."""
+    docs: dict[str, str] = {}
+    for base in reversed(cls.__mro__[1:]):
+        if dataclasses.is_dataclass(base):
+            docs.update(field_docs(base))
     tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
     body = tree.body[0].body
-    docs: dict[str, str] = {}
     for node, following in zip(body, body[1:]):
         if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
                 and isinstance(following, ast.Expr) and isinstance(following.value, ast.Constant)
@@ -65,6 +70,47 @@ def check_value(cls: type, name: str, value: Any) -> str | None:
     except ValueError as exc:
         return str(exc)
     return None
+
+
+def add_flags(parser, cls: type, flags: dict[str, str], unset: tuple[str, ...] = (),
+              default_note: dict[str, str] | None = None) -> None:
+    """Add one argparse flag per field of the settings dataclass ``cls``: ``flags`` maps a field name to its
+    flag (``{"width": "--planning-width"}``; the argparse dest is the flag's name). Type, default and help
+    (the field's docstring and its default) come from ``cls``; a value ``cls`` refuses is an argparse error
+    (exit 2) with ``cls``'s own message.
+
+    :param unset: fields whose flag defaults to None ("not given": the caller picks the default, e.g. from a
+        checkpoint on --resume); the help still states ``cls``'s default.
+    :param default_note: field -> text that replaces "default <value>" in the help.
+    """
+    import argparse
+
+    from crowd_sim_node.config import parse_setting
+
+    hints = typing.get_type_hints(cls)
+    described = {name: (default, doc) for name, default, doc in knobs(cls)}
+    for name, flag in flags.items():
+        if name not in described:
+            raise ValueError(f"{cls.__name__} has no field {name!r}")
+        kind = hints[name]
+        if kind not in (bool, int, float, str):
+            raise ValueError(f"{cls.__name__}.{name} is a {kind}: only scalar fields become flags")
+        default, doc = described[name]
+
+        def convert(text: str, name: str = name, kind: type = kind):
+            try:
+                value = parse_setting(kind, text)
+            except ValueError as exc:
+                raise argparse.ArgumentTypeError(str(exc)) from None
+            why = check_value(cls, name, value)
+            if why is not None:
+                raise argparse.ArgumentTypeError(why)
+            return value
+
+        note = (default_note or {}).get(name, f"default {_yaml_scalar(default)}")
+        doc = doc if doc.endswith((".", ")")) else doc + "."
+        parser.add_argument(flag, type=convert, default=None if name in unset else default,
+                            metavar=kind.__name__.upper(), help=f"{doc} {note[0].upper()}{note[1:]}.")
 
 
 # Checks for __post_init__: each raises a ValueError that names the knob and says what it must be.
@@ -138,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="write the ROS parameter files generated from the settings classes")
     parser.add_argument("--write", type=Path, metavar="DIR", required=True, help="folder (the repo's config/)")
     args = parser.parse_args(argv)
+    args.write.mkdir(parents=True, exist_ok=True)
     for node in CONFIG_FILES:
         path = args.write / f"{node}.yaml"
         path.write_text(config_file_text(node))

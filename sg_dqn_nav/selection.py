@@ -20,6 +20,7 @@ from crowd_sim_node.metrics import compute_metrics
 
 from .evaluate import run_batched_episodes
 from .planner import RolloutPlanner
+from .settings import PlannerConfig
 from .value_baselines import OneStepLookahead
 from .names import VALUE_POLICIES
 from .sgdqn import SGDQNPolicy, checkpoint_policy, load_checkpoint, read_checkpoint, trained_policy
@@ -48,7 +49,7 @@ class Candidate:
     """The metrics on ``val_cases`` validation cases (filled for the re-validated candidates)."""
 
 
-def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = None, width: int = 10,
+def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = None, width: int = PlannerConfig.width,
                         batch: int = 100) -> dict:
     """The paper's metrics of a checkpoint on validation cases 0..val_cases-1, with the decision `evaluate`
     uses: for sg_dqn / dueling_dqn the planner at depth ``depth`` (default: 1 for an sg_dqn checkpoint, 0 for a

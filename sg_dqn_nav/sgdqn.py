@@ -276,7 +276,8 @@ class SGDQNPolicy(TracedDecisionPolicy):
     the chosen action's velocity rotated back into the world frame.
     """
 
-    def __init__(self, checkpoint: Checkpoint, depth: int = 1, width: int = 10, name: str | None = None) -> None:
+    def __init__(self, checkpoint: Checkpoint, depth: int = PlannerConfig.depth, width: int = PlannerConfig.width,
+                 name: str | None = None) -> None:
         trained_as = trained_policy(checkpoint)
         if depth > 0 and trained_as == "dueling_dqn":
             raise ValueError("this checkpoint was trained as dueling_dqn (planning depth 0, no environment model): "
@@ -294,7 +295,7 @@ class SGDQNPolicy(TracedDecisionPolicy):
         self.last_action: int | None = None
 
     @classmethod
-    def from_file(cls, path: str | Path, depth: int = 1, width: int = 10,
+    def from_file(cls, path: str | Path, depth: int = PlannerConfig.depth, width: int = PlannerConfig.width,
                   expect_scenario: str | None = None, name: str | None = None) -> "SGDQNPolicy":
         return cls(load_checkpoint(path, expect_scenario), depth=depth, width=width, name=name)
 

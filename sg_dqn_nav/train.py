@@ -37,73 +37,10 @@ from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_re
 
 from .learners import QLearner, make_learner
 from .names import LEARNED_POLICIES
+from .settings import TrainConfig
 from .sgdqn import read_checkpoint
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
-
-
-@dataclass
-class TrainConfig:
-    """Hyperparameters (design_decisions.md §3; paper §III-E; reference code @29957a2)."""
-
-    scenario: str = "simple"
-    """'simple' or 'complex'."""
-    seed: int = 7
-    """Seeds network initialisation, replay sampling and exploration (paper: 7, 17, ..., 57)."""
-    policy: str = "sg_dqn"
-    """The learned policy: 'sg_dqn', 'dueling_dqn' (trained at planning depth 0), 'lm_sarl' or 'mp_rgl'
-    (value networks with a one-step lookahead; planning_depth / planning_width do not apply)."""
-    episodes: int = 10000
-    """Training episodes (paper: 10000)."""
-    replay_capacity: int = 100_000
-    """Transitions kept in the replay memory (paper: 1e5)."""
-    batch_size: int = 100
-    """Minibatch size (code: 100)."""
-    updates_per_episode: int = 50
-    """Minibatch updates per collected episode (paper: 50; the code's loop does 51)."""
-    target_update_episodes: int = 500
-    """Target network copy period C, episodes (paper: 500)."""
-    epsilon_start: float = 0.5
-    epsilon_end: float = 0.1
-    epsilon_decay_episodes: int = 4000
-    """Linear decay length (code: 4000; paper text: 5000)."""
-    learning_rate: float = 5e-4
-    """Adam, for Q and for the environment model (paper: 0.0005)."""
-    gamma: float = 0.9
-    """Discount per second at v_pref (per step: gamma^(dt * v_pref) ~ 0.974)."""
-    double_dqn: bool = True
-    """a' from the online net, value from the target net (code; paper Eq. 11 writes a plain max)."""
-    terminal_transitions: bool = False
-    """Store the terminal transition with a done flag (collision/success stop the bootstrap, timeout does
-    not). Default False = the reference code v1, which drops it, so Q learns the shaping reward only and the
-    planner's reward estimate alone carries +10 / -2.5. Storing them (design_decisions.md §2) trapped the
-    complex-scenario run in a "wander to delay the collision" optimum: 0.00 vs 0.81 validation success
-    after 1000 episodes (docs/design.md)."""
-    planning_depth: int = 1
-    """Depth of the planner that chooses the greedy actions during training (paper: d = 1; dueling_dqn: 0)."""
-    planning_width: int = 10
-    """Width k of that planner (paper: 10)."""
-    val_interval: int = 500
-    """Validate and checkpoint every this many episodes."""
-    val_cases: int = 100
-    """Validation cases 0..val_cases-1 (paper: 100)."""
-    parallel_envs: int = 4
-    """Episodes per seed collected in one round with the batched simulator (1 = the paper's sequential loop)."""
-    threads: int = 1
-    """torch intra-op threads (on 2 cores, 1 thread per run was fastest; run two trainings in parallel)."""
-    attention_hidden: int = 0
-    """Attention FCN hidden size (0 = linear, the original GAT form); see ModelConfig."""
-
-    def __post_init__(self) -> None:
-        if self.policy not in LEARNED_POLICIES:
-            raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
-        for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
-                     "parallel_envs", "threads", "replay_capacity"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be >= 1, got {getattr(self, name)}")
-
-    def to_dict(self) -> dict:
-        return dataclasses.asdict(self)
 
 
 # ---------------------------------------------------------------------------------------------------

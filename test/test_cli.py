@@ -111,3 +111,51 @@ def test_sim_overrides_build_the_scenario_config_with_nested_fields():
     assert (cfg.timeout_rule, cfg.regoal_resets_velocity, cfg.regoal_steps) == ("time_limit", False, 3)
     assert cfg.reward.goal_radius == 0.2 and cfg.orca.time_horizon == 3.0 and cfg.max_steps == 120
     assert _sim_config("simple", []) == SimConfig.for_scenario("simple")
+
+
+def test_flags_come_from_the_settings_classes(monkeypatch):
+    """One schema: a flag's default and help are its dataclass field's, a value the class refuses is an
+    argparse error with the class's message, and a changed default reaches the flag without touching the CLI."""
+    import dataclasses
+
+    from sg_dqn_nav import cli
+    from sg_dqn_nav.schema import field_docs
+    from sg_dqn_nav.settings import PlannerConfig, TrainConfig
+
+    parser = cli.build_parser()
+    assert parser.parse_args(["evaluate", "--policy", "orca"]).planning_width is None  # make_policy's default
+    assert parser.parse_args(["evaluate", "--policy", "sg_dqn", "--planning-width", "4"]).planning_width == 4
+    assert parser.parse_args(["train", "--out", "x", "--parallel-envs", "2"]).parallel_envs == 2
+    subparsers = next(a for a in parser._actions if a.dest == "command").choices
+    helps = {a.dest: a.help for a in subparsers["evaluate"]._actions} | {
+        a.dest: a.help for a in subparsers["train"]._actions}
+    assert field_docs(PlannerConfig)["width"] in helps["planning_width"]
+    assert "Default 10." in helps["planning_width"]
+    assert field_docs(TrainConfig)["episodes"] in helps["episodes"] and "Default 10000." in helps["episodes"]
+    for argv, message in ((["evaluate", "--policy", "sg_dqn", "--planning-width", "0"], "width >= 1"),
+                          (["evaluate", "--policy", "sg_dqn", "--planning-width", "x"], "needs an int, got 'x'"),
+                          (["train", "--out", "x", "--episodes", "0"], "episodes must be >= 1, got 0")):
+        proc = _cli(*argv)
+        assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+    @dataclasses.dataclass(frozen=True)
+    class Wider(PlannerConfig):
+        width: int = 6
+        """Planning width k (paper: 10)."""
+
+    monkeypatch.setattr(cli, "PlannerConfig", Wider)
+    assert "Default 6." in next(a.help for a in next(a for a in cli.build_parser()._actions
+                                                      if a.dest == "command").choices["evaluate"]._actions
+                                if a.dest == "planning_width")
+
+
+def test_value_baselines_refuse_planning_flags_and_sg_dqn_takes_the_planner_default():
+    from crowd_sim_node.config import SimConfig
+    from sg_dqn_nav.policies import make_policy
+    from sg_dqn_nav.settings import PlannerConfig
+
+    cfg = SimConfig.for_scenario("simple")
+    assert make_policy("sg_dqn", cfg).planner.cfg.width == PlannerConfig.width
+    assert make_policy("lm_sarl", cfg, planning_width=PlannerConfig.width) is not None  # the node passes its default
+    with pytest.raises(ValueError, match="takes no --planning-depth / --planning-width"):
+        make_policy("lm_sarl", cfg, planning_width=3)
