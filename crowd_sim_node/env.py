@@ -10,6 +10,7 @@ The goal-aligned robot-centric transform is :func:`crowd_sim_node.frames.to_goal
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Sequence
@@ -18,7 +19,7 @@ import numpy as np
 
 from .config import SimConfig
 from .orca import CentralizedOrca
-from .reward import compute_reward
+from .reward import compute_reward, compute_reward_one
 from .scenarios import case_rng, crowd_rng, generate_crowd, sample_new_goal
 
 ROBOT_DIM = 9
@@ -333,6 +334,7 @@ class CrowdSim:
     def __init__(self, cfg: SimConfig | None = None) -> None:
         self.cfg = cfg or SimConfig()
         self._batch = BatchCrowdSim(self.cfg, 1)
+        self._max_steps = self.cfg.max_steps  # SimConfig is frozen: computed once, not per step
 
     def _batch_of(self, human_num: int) -> BatchCrowdSim:
         if self._batch.human_num != human_num:
@@ -370,13 +372,82 @@ class CrowdSim:
         return self._batch.set_human_goals(0, goals)
 
     def step(self, velocity: Sequence[float]) -> StepResult:
-        """Move the robot with a world-frame velocity (vx, vy) in m/s for one time step."""
-        if self._batch.done[0]:
+        """Move the robot with a world-frame velocity (vx, vy) in m/s for one time step.
+
+        The same step as :meth:`BatchCrowdSim.step` for a batch of one, bit for bit (``test_env.py`` checks
+        it on mixed batches), computed on Python floats: with a handful of humans numpy's per-call
+        overhead would be most of the step. Same state, same RVO2 simulator, same reward operations.
+        """
+        b = self._batch
+        if b.done[0]:
             raise RuntimeError("the episode is over (or was never started): call reset(phase, case_id)")
-        obs, reward, done, info = self._batch.step(np.asarray(velocity, dtype=np.float64).reshape(1, 2))
-        return StepResult(Observation(obs.robot[0], obs.humans[0]), float(reward[0]), bool(done[0]),
-                          Outcome(int(info.outcome[0])), float(info.min_separation[0]),
-                          bool(info.discomfort[0]), float(info.time[0]), info.regoaled[0])
+        try:
+            vx, vy = velocity
+            vx, vy = float(vx), float(vy)
+        except (TypeError, ValueError):
+            raise ValueError(f"velocity must be (vx, vy) in m/s, got {velocity!r}") from None
+        if not (math.isfinite(vx) and math.isfinite(vy)):
+            raise ValueError("actions contain NaN or inf; send a finite velocity (m/s)")
+        cfg = self.cfg
+        speed = math.sqrt(vx * vx + vy * vy)
+        if speed > cfg.robot_v_pref:  # scaled to v_pref, as the batch does
+            vx, vy = vx * cfg.robot_v_pref / max(speed, 1e-12), vy * cfg.robot_v_pref / max(speed, 1e-12)
+
+        human_pos, human_goal = b.human_pos[0].tolist(), b.human_goal[0].tolist()
+        radii = b.human_radius[0].tolist()
+        new_vel = b._orca[0].step_lists(human_pos, b.human_vel[0].tolist(), human_goal, radii)
+        dt = cfg.time_step
+        (rx, ry), goal = b.robot_pos[0].tolist(), b.robot_goal[0].tolist()
+        robot_next = (rx + vx * dt, ry + vy * dt)
+        human_next = [(px + ux * dt, py + uy * dt) for (px, py), (ux, uy) in zip(human_pos, new_vel)]
+        r = compute_reward_one((rx, ry), robot_next, goal, cfg.robot_radius, human_pos, human_next, radii, cfg.reward)
+
+        steps = int(b.steps[0]) + 1
+        events = {"timeout": steps >= self._max_steps, "collision": r.collision, "success": r.reached_goal}
+        outcome = _RUNNING
+        for name, code in b._priority_low_first:  # the highest priority is written last
+            if events[name]:
+                outcome = code
+        rw = cfg.reward
+        terminal = rw.success_reward if outcome == _SUCCESS else (rw.collision_penalty if outcome == _COLLISION
+                                                                   else 0.0)
+        reward = r.shaping + terminal
+        done = outcome != _RUNNING
+        discomfort = not done and r.min_separation < rw.discomfort_dist
+
+        b.robot_pos = np.array([robot_next])
+        b.robot_vel = np.array([[vx, vy]])
+        n = len(human_pos)
+        b.human_pos = np.array([human_next]).reshape(1, n, 2)
+        b.human_vel = np.array([new_vel], dtype=np.float64).reshape(1, n, 2)
+        b.steps[0] = steps
+        b.done[0] = done
+        b._turned[0] = False
+        regoaled = self._regoal(human_next, human_goal, radii) if cfg.regoal else np.zeros(n, dtype=bool)
+        robot = np.array([robot_next[0], robot_next[1], vx, vy, cfg.robot_radius, goal[0], goal[1],
+                          cfg.robot_v_pref, cfg.robot_theta])
+        humans = np.concatenate([b.human_pos[0], b.human_vel[0], b.human_radius[0][:, None]], axis=-1)
+        return StepResult(Observation(robot, humans), reward, done, Outcome(outcome), r.min_separation,
+                          discomfort, steps * dt, regoaled)
+
+    def _regoal(self, human_pos: list, human_goal: list, radii: list) -> np.ndarray:
+        """:meth:`BatchCrowdSim._regoal` for the one episode, on the step's new positions (lists)."""
+        cfg, b = self.cfg, self._batch
+        counts = b.reach_count[0].tolist()
+        since_regoal = cfg.regoal_count == "since_regoal"
+        for i, ((px, py), (gx, gy), r_h) in enumerate(zip(human_pos, human_goal, radii)):
+            dx, dy = px - gx, py - gy
+            at_goal = math.sqrt(dx * dx + dy * dy) < r_h
+            counts[i] = counts[i] + at_goal if since_regoal else (counts[i] + 1 if at_goal else 0)
+        b.reach_count[0] = counts
+        regoaled = np.zeros(len(counts), dtype=bool)
+        for i in [i for i, count in enumerate(counts) if count >= cfg.regoal_steps]:
+            regoaled[i] = True
+            # Goals are drawn one human at a time, each rejected against the goals as they stand then.
+            goals = [b.robot_goal[0]] + list(b.human_goal[0])
+            radii_now = [cfg.robot_radius] + list(b.human_radius[0])
+            b._new_goal(0, int(i), sample_new_goal(b._rngs[0], cfg, goals, radii_now))
+        return regoaled
 
     def observe(self) -> Observation:
         obs = self._batch.observe()

@@ -7,6 +7,8 @@ robot is invisible: it is never added, so humans do not yield to it.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pyrvo
 
@@ -34,8 +36,12 @@ class CentralizedOrca:
         self.time_step = float(time_step)
         self._sim: pyrvo.RVOSimulator | None = None
         self._radii: list[float] | None = None
+        self._given_radii: list[float] | None = None
 
-    def _ensure(self, radii: np.ndarray) -> pyrvo.RVOSimulator:
+    def _ensure(self, radii) -> pyrvo.RVOSimulator:
+        if self._sim is not None and radii == self._given_radii:  # the usual step: nothing changed
+            return self._sim
+        self._given_radii = list(radii)
         radii_list = [float(r) + self.cfg.radius_padding for r in radii]
         if self._sim is None or self._sim.get_num_agents() != len(radii_list):
             c = self.cfg
@@ -61,15 +67,31 @@ class CentralizedOrca:
         :param goal: (N, 2) m. :param radius: (N,) m (padding is added here).
         :return: (N, 2) the velocities RVO2 chose for the coming step, m/s (float64 of RVO2's float32).
         """
-        n = position.shape[0]
-        if n == 0:
+        if position.shape[0] == 0:
             return np.zeros((0, 2))
+        return np.array(self.step_lists(position.tolist(), velocity.tolist(), goal.tolist(), radius.tolist()),
+                        dtype=np.float64)
+
+    def step_lists(self, position: list, velocity: list, goal: list, radius: list) -> list[tuple[float, float]]:
+        """:meth:`step` on Python lists (N pairs of floats, N radii), for the single-episode simulator.
+
+        The preferred velocity is :func:`preferred_velocity`'s, computed per human with the same float
+        operations in the same order (bit for bit the same).
+        """
+        n = len(position)
+        if n == 0:
+            return []
         sim = self._ensure(radius)
-        pref = preferred_velocity(position, goal, self.cfg.pref_unit_threshold).tolist()
-        pos_l, vel_l = position.tolist(), velocity.tolist()
+        threshold = self.cfg.pref_unit_threshold
         for i in range(n):
-            sim.set_agent_position(i, pos_l[i])
-            sim.set_agent_velocity(i, vel_l[i])
-            sim.set_agent_pref_velocity(i, pref[i])
+            (px, py), (gx, gy) = position[i], goal[i]
+            dx, dy = gx - px, gy - py
+            norm = math.sqrt(dx * dx + dy * dy)
+            if norm > threshold:
+                scale = 1.0 / norm
+                dx, dy = dx * scale, dy * scale
+            sim.set_agent_position(i, position[i])
+            sim.set_agent_velocity(i, velocity[i])
+            sim.set_agent_pref_velocity(i, (dx, dy))
         sim.do_step()
-        return np.array([sim.get_agent_velocity(i).to_tuple() for i in range(n)], dtype=np.float64)
+        return [sim.get_agent_velocity(i).to_tuple() for i in range(n)]

@@ -7,6 +7,7 @@ minus both radii (reference code, not the paper's position test at t).
 """
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -104,5 +105,51 @@ def compute_reward(
     progress = cfg.progress_weight * (dist_before - dist_after)
 
     terminal = xp.where(collision, cfg.collision_penalty, xp.where(reached_goal, cfg.success_reward, 0.0))
+    shaping = progress + discomfort
+    return StepReward(shaping + terminal, shaping, collision, reached_goal, min_sep)
+
+
+def compute_reward_one(robot_pos: tuple[float, float], robot_next_pos: tuple[float, float],
+                       goal: tuple[float, float], robot_radius: float, human_pos: list, human_next_pos: list,
+                       human_radius: list, cfg: RewardConfig) -> StepReward:
+    """:func:`compute_reward` for one robot on Python floats: the single-episode simulator's form.
+
+    The same float operations in the same order as the array form, so the result is bit for bit the same
+    (``test_reward.py`` checks it); numpy's per-call overhead is most of a small crowd's step otherwise.
+
+    :param robot_pos, robot_next_pos, goal: (x, y) m. :param robot_radius: m.
+    :param human_pos, human_next_pos: N (x, y) pairs, m. :param human_radius: N radii, m.
+    :return: :class:`StepReward` of Python scalars.
+    """
+    rx, ry = robot_pos
+    nx, ny = robot_next_pos
+    separations = []
+    for (hx, hy), (hnx, hny), r_h in zip(human_pos, human_next_pos, human_radius):
+        sx, sy = hx - rx, hy - ry  # rel_start
+        ex, ey = hnx - nx, hny - ny  # rel_end
+        dx, dy = ex - sx, ey - sy  # seg
+        seg_len2 = dx * dx + dy * dy
+        if seg_len2 > 0:
+            t = -(sx * dx + sy * dy) / seg_len2
+            t = 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
+        else:
+            t = 0.0
+        cx, cy = sx + t * dx, sy + t * dy
+        separations.append(math.sqrt(cx * cx + cy * cy) - r_h - robot_radius)
+    min_sep = min(separations) if separations else float("inf")
+    terms = [cfg.discomfort_factor * (sep - cfg.discomfort_dist) for sep in separations if sep < cfg.discomfort_dist]
+    if len(terms) > 1:  # numpy's summation order over all N (zeros included), exactly
+        discomfort = float(np.where(np.array(separations) < cfg.discomfort_dist,
+                                    cfg.discomfort_factor * (np.array(separations) - cfg.discomfort_dist), 0.0).sum())
+    else:
+        discomfort = terms[0] if terms else 0.0
+    gx, gy = goal
+    bx, by, ax, ay = rx - gx, ry - gy, nx - gx, ny - gy
+    dist_before = math.sqrt(bx * bx + by * by)
+    dist_after = math.sqrt(ax * ax + ay * ay)
+    reached_goal = dist_after < cfg.goal_radius
+    collision = min_sep < 0
+    progress = cfg.progress_weight * (dist_before - dist_after)
+    terminal = cfg.collision_penalty if collision else (cfg.success_reward if reached_goal else 0.0)
     shaping = progress + discomfort
     return StepReward(shaping + terminal, shaping, collision, reached_goal, min_sep)

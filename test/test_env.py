@@ -161,6 +161,16 @@ def test_non_finite_action_raises_value_error(bad):
     assert sim.time == 0.0
 
 
+@pytest.mark.parametrize("bad", [(0.1, 0.2, 0.3), (0.5,), "ab", None, ("x", 0.0), np.zeros((1, 2))])
+def test_a_velocity_that_is_not_two_numbers_is_refused_and_nothing_moves(bad):
+    sim = CrowdSim(SIMPLE)
+    before = sim.reset("test", 0)
+    with pytest.raises(ValueError, match=r"velocity must be \(vx, vy\) in m/s"):
+        sim.step(bad)
+    np.testing.assert_array_equal(before.humans, sim.observe().humans)
+    assert sim.time == 0.0 and sim.step(np.array([0.1, 0.0])).time == 0.25
+
+
 def test_batched_actions_of_the_wrong_shape_are_rejected():
     sim = BatchCrowdSim(SIMPLE, 3)
     sim.reset("test", [0, 1, 2])

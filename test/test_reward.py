@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from crowd_sim_node.config import RewardConfig
-from crowd_sim_node.reward import closest_approach, compute_reward
+from crowd_sim_node.reward import closest_approach, compute_reward, compute_reward_one
 
 CFG = RewardConfig()
 R = 0.3  # robot and human radius
@@ -154,6 +154,35 @@ def test_batched_rows_equal_unbatched_calls():
         one = compute_reward(robot[b], robot_next[b], goal[b], R, humans[b], humans_next[b], radius[b], CFG)
         for got, want in zip(batch, one):
             assert got[b] == want
+
+
+@pytest.mark.parametrize("n_humans", [0, 1, 5, 10, 17])
+def test_the_python_float_form_equals_the_array_form_bit_for_bit(n_humans):
+    """The single-episode simulator's reward (floats) is the array reward's, to the last bit, for crowds
+    packed close enough that several humans add discomfort at once (numpy's summation order)."""
+    rng = np.random.default_rng(n_humans)
+    seen = {"collision": 0, "several_discomfort": 0, "goal": 0}
+    for _ in range(400):
+        robot = rng.uniform(-2, 2, 2)
+        robot_next = robot + rng.uniform(-0.25, 0.25, 2)
+        goal = robot + rng.uniform(-0.6, 0.6, 2)
+        humans = robot + rng.uniform(-1.0, 1.0, (n_humans, 2))
+        humans_next = humans + rng.uniform(-0.25, 0.25, (n_humans, 2))
+        still = rng.random(n_humans) < 0.1
+        humans_next[still] = humans[still] + (robot_next - robot)  # no relative motion: the t = 0 branch
+        radius = rng.uniform(0.2, 0.4, n_humans)
+        want = compute_reward(robot, robot_next, goal, R, humans, humans_next, radius, CFG)
+        got = compute_reward_one(tuple(robot.tolist()), tuple(robot_next.tolist()), tuple(goal.tolist()), R,
+                                 humans.tolist(), humans_next.tolist(), radius.tolist(), CFG)
+        for name in want._fields:
+            assert getattr(got, name) == getattr(want, name), name
+            assert not isinstance(getattr(got, name), np.ndarray), name
+        sep = closest_approach(humans - robot, humans_next - robot_next) - radius - R
+        seen["collision"] += bool(want.collision)
+        seen["several_discomfort"] += int((sep < CFG.discomfort_dist).sum() > 1)
+        seen["goal"] += bool(want.reached_goal)
+    if n_humans >= 5:
+        assert min(seen.values()) > 5, seen  # every branch ran
 
 
 @pytest.mark.parametrize("use_mask", [False, True])
