@@ -7,6 +7,7 @@ import signal
 import subprocess
 import sys
 import threading
+import time
 
 import pytest
 
@@ -176,3 +177,40 @@ def test_a_killed_recorder_loses_at_most_the_episode_in_progress(tmp_path):
     assert groups[0][0]["bags"] == len(bags) and all(b.name.startswith("simple_test_case") for b in bags)
     for _, message in groups[0][0]["skipped_bags"]:
         assert "unfinished bag" in message  # only what a kill mid-write leaves
+
+
+def _pids_with(env_entry: bytes) -> set[int]:
+    """Processes whose environment holds ``env_entry`` (e.g. b"ROS_DOMAIN_ID=42")."""
+    found = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/environ", "rb") as f:
+                    if env_entry in f.read().split(b"\0"):
+                        found.add(int(entry))
+            except OSError:  # the process ended, or is not ours to read
+                pass
+    return found
+
+
+def test_a_killed_demo_leaves_no_node_running(tmp_path):
+    """SIGKILL of the demo process (a harness timeout) must not orphan the simulator, planner or recorder."""
+    demo = subprocess.Popen([str(find_executable("sg-dqn-nav-demo")), "--episodes", "50", "--policy", "orca",
+                             "--output", str(tmp_path), "--timeout", "300"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        first = demo.stdout.readline()  # "demo: ... (ROS_DOMAIN_ID=N); logs in ..."
+        domain = first.split("ROS_DOMAIN_ID=")[1].split(")")[0]
+        marker = f"ROS_DOMAIN_ID={domain}".encode()
+        deadline = time.monotonic() + 60
+        while len(_pids_with(marker) - {demo.pid}) < 3:  # the three children are up
+            assert time.monotonic() < deadline, "the demo's children did not start"
+            time.sleep(0.2)
+        children = _pids_with(marker) - {demo.pid}
+    finally:
+        demo.kill()
+        demo.wait(10)
+    deadline = time.monotonic() + 30
+    while _pids_with(marker) & children:
+        assert time.monotonic() < deadline, f"still running after the demo died: {_pids_with(marker) & children}"
+        time.sleep(0.2)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
 import json
 import os
 import signal
@@ -36,6 +37,19 @@ class _Stop(Exception):
 
 def _raise_stop(signum, frame):  # noqa: ARG001
     raise _Stop()
+
+
+PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:
+    """Runs in each child before its executable: Linux sends it SIGTERM when the demo process dies, even by
+    SIGKILL (a test harness's timeout), so no simulator or planner is left running on its own."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM))
+    except (OSError, AttributeError):  # not Linux: the children are stopped by _stop only
+        pass
 
 
 def _params_file(name: str) -> list[str]:
@@ -121,7 +135,7 @@ def run(args: argparse.Namespace) -> int:
             for name in CHILDREN:
                 with open(logs / f"{name}.log", "wb") as log:
                     procs[name] = subprocess.Popen(commands[name], env=env, stdout=log, stderr=subprocess.STDOUT,
-                                                   start_new_session=True)
+                                                   start_new_session=True, preexec_fn=_die_with_parent)
             deadline = t0 + args.timeout
             while procs["crowd_sim"].poll() is None:
                 dead = [n for n in ("planner", "recorder") if procs[n].poll() is not None]
