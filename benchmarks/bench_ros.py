@@ -108,7 +108,7 @@ def planner_latency(policy: str, model: str, states, warmup: int = 20) -> dict:
             "n": len(lat)}
 
 
-def lockstep_speed_processes(episodes: int) -> dict:
+def lockstep_speed_processes(episodes: int, marker_period: float | None = None) -> dict:
     from rclpy.node import Node
 
     with ros_context() as (context, domain), tempfile.TemporaryDirectory() as tmp:
@@ -132,7 +132,8 @@ def lockstep_speed_processes(episodes: int) -> dict:
             lambda m: reports.append((time.perf_counter(), from_diagnostic_array(m, EpisodeReport))), T.REPORT_QOS)
         sim = subprocess.Popen([exe["crowd_sim"], "--ros-args", "-p", "lockstep:=true", "-p", f"episodes:={episodes}",
                                 "-p", "wait_for_subscribers:=3", "-p", "cmd_timeout:=2.0",
-                                "-p", "startup_timeout:=60.0"],
+                                "-p", "startup_timeout:=60.0"]
+                               + ([] if marker_period is None else ["-p", f"marker_period:={marker_period}"]),
                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             spin_until(executor_with(context, probe), lambda: len(reports) == episodes or sim.poll() is not None,
@@ -191,9 +192,11 @@ def main() -> int:
             r = planner_latency(policy, "" if policy == "orca" else model, states)
             print(f"  {policy:12s} p50 {r['p50']:6.2f} ms   p99 {r['p99']:6.2f} ms   mean {r['mean']:6.2f} ms")
     print(f"\nlockstep simulation speed, orca, {args.episodes} episodes:")
-    r = lockstep_speed_processes(args.episodes)
-    print(f"  3 processes (sim, planner, recorder): {r['x_real_time']:6.1f}x real time "
-          f"({r['steps_per_s']:.0f} steps/s, {r['sim_s']:.1f} sim s in {r['wall_s']:.2f} wall s)")
+    for period in (None, 0.0):  # the default marker_period, then a MarkerArray for every state (before 2026-12-17)
+        r = lockstep_speed_processes(args.episodes, period)
+        label = "default markers" if period is None else "markers every state"
+        print(f"  3 processes (sim, planner, recorder), {label}: {r['x_real_time']:6.1f}x real time "
+              f"({r['steps_per_s']:.0f} steps/s, {r['sim_s']:.1f} sim s in {r['wall_s']:.2f} wall s)")
     r = lockstep_speed_in_process(args.episodes)
     print(f"  1 process, 1 executor (sim, planner): {r['x_real_time']:6.1f}x real time "
           f"({r['steps_per_s']:.0f} steps/s, {r['sim_s']:.1f} sim s in {r['wall_s']:.2f} wall s)")

@@ -372,3 +372,41 @@ def test_the_simulator_settings_are_ros_parameters(context):
                         ("regoal_steps=two", "needs an int")):
         with pytest.raises(InvalidParameterValueException, match=reason):
             CrowdSimNode(context=context, parameter_overrides=params(sim=bad))
+
+
+@pytest.mark.parametrize("period, subscribed", [(0.0, True), (1000.0, True), (0.0, False)])
+def test_sim_markers_follow_marker_period_and_are_not_built_for_nobody(context, monkeypatch, period, subscribed):
+    """Markers are display only: one per state with marker_period 0, at most one per period otherwise, and none
+    built while nobody subscribes; the states themselves are unaffected."""
+    from rclpy.node import Node
+
+    from sg_dqn_nav.ros import sim_node
+
+    built = []
+    real = sim_node.crowd_markers
+    monkeypatch.setattr(sim_node, "crowd_markers", lambda *a, **k: built.append(1) or real(*a, **k))
+    watcher = Node("marker_probe", context=context)
+    got = []
+    if subscribed:
+        watcher.create_subscription(T.TOPICS[T.MARKERS].msg_type, T.MARKERS, got.append, T.MARKER_QOS)
+    for name in (T.ODOM, T.HUMANS):  # the simulator starts once the planner and this probe listen
+        watcher.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
+    sim = CrowdSimNode(context=context, parameter_overrides=params(lockstep=True, episodes=1, marker_period=period,
+                                                                   wait_for_subscribers=2))
+    planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True))
+    steps = []
+    watcher.create_subscription(T.TOPICS[T.STEP].msg_type, T.STEP, steps.append, T.REPORT_QOS)
+    executor = executor_with(context, sim, planner, watcher)
+    spin_until(executor, lambda: not subscribed or sim._pub[T.MARKERS].get_subscription_count() == 1,
+               what="the marker subscription")
+    spin_future(executor, sim.done, timeout_s=60, what="the episode")
+    spin_until(executor, lambda: len(steps) == len(sim.records[0].rewards), what="every step report")
+    states = len(sim.records[0].rewards) + 1
+    if not subscribed:
+        assert built == []
+    elif period == 0.0:  # every state (the first may precede the marker subscription's match)
+        assert states - 1 <= len(built) <= states
+        spin_until(executor, lambda: len(got) == len(built), what="every marker array")
+    else:
+        assert len(built) == 1
+    assert sim.records[0].outcome in ("success", "collision", "timeout") and states > 10

@@ -7,7 +7,8 @@ Publishes (resolved names in the root namespace; QoS profiles from :mod:`msg_ada
 - ``/odom`` nav_msgs/Odometry, STATE_QOS: robot pose in ``odom`` (= ``map``), twist in ``base_link``.
 - ``/humans`` sensor_msgs/PointCloud2, STATE_QOS: the crowd, same stamp as ``/odom``.
 - ``/goal_pose`` geometry_msgs/PoseStamped, LATCHED_QOS (transient local, depth 1).
-- ``/crowd_sim/markers`` visualization_msgs/MarkerArray, MARKER_QOS (if ``publish_markers``).
+- ``/crowd_sim/markers`` visualization_msgs/MarkerArray, MARKER_QOS (if ``publish_markers``; at most one per
+  ``marker_period`` wall seconds, none while nobody subscribes).
 - ``/crowd_sim/step`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: a :class:`~msg_adapters.StepReport`
   per step (reward, min separation, discomfort, outcome): what the bag metrics are computed from.
 - ``/crowd_sim/episode`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: an
@@ -92,6 +93,10 @@ class CrowdSimSettings:
     """wall seconds to wait for those subscribers before giving up (exit code 1); 0 waits forever"""
     publish_markers: bool = True
     """publish the RViz MarkerArray on crowd_sim/markers"""
+    marker_period: float = 0.1
+    """wall seconds between two MarkerArrays at least (display only: a fast lockstep run need not build one per
+    state, RViz cannot show them); 0 = one per state. Nothing is built while crowd_sim/markers has no
+    subscriber"""
     frame_id: str = "map"
     """world frame of the humans, the goal and the markers"""
     odom_frame_id: str = "odom"
@@ -106,7 +111,7 @@ class CrowdSimSettings:
     def __post_init__(self) -> None:
         require_one_of("scenario", self.scenario, SCENARIOS)
         require_one_of("phase", self.phase, PHASES)
-        for name in ("first_case", "wait_for_subscribers", "startup_timeout"):
+        for name in ("first_case", "wait_for_subscribers", "startup_timeout", "marker_period"):
             require_non_negative(name, getattr(self, name))
         for name in ("episodes", "real_time_factor", "cmd_timeout"):
             require_positive(name, getattr(self, name))
@@ -157,6 +162,7 @@ class CrowdSimNode(Node):
         self._awaiting_since = 0
         self._sent_ns = 0              # steady time of the last (re)publication of the state
         self._state_cache: list = []   # the state's clock, odometry and crowd messages, for a resend
+        self._markers_sent_ns = -(1 << 62)  # steady time of the last MarkerArray
         self._latest_velocity = np.zeros(2)
         self._latest_cmd_ns: int | None = None
         self._episode_start_ns = 0
@@ -312,11 +318,14 @@ class CrowdSimNode(Node):
                              humans_to_pointcloud(obs.humans, t, self.p.frame_id)]
         for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS), self._state_cache):
             self._pub[name].publish(msg)
-        if T.MARKERS in self._pub:
+        now = self._wall.now().nanoseconds
+        if (T.MARKERS in self._pub and now - self._markers_sent_ns >= self.p.marker_period * 1e9
+                and self._pub[T.MARKERS].get_subscription_count() > 0):
             self._pub[T.MARKERS].publish(crowd_markers(obs.robot, obs.humans, t, self.p.frame_id,
                                                        goal_radius=self.cfg.reward.goal_radius))
+            self._markers_sent_ns = now
         self._awaiting = True
-        self._awaiting_since = self._sent_ns = self._wall.now().nanoseconds
+        self._awaiting_since = self._sent_ns = now
 
     def _resend_state(self) -> None:
         """Publish the awaited state again: a subscriber that matched just before the first publish
