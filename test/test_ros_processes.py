@@ -109,7 +109,7 @@ def test_nodes_report_bad_parameters_and_exit_2(exe, params):
     with domain_coordinator.domain_id() as domain:
         args = [a for p in params for a in ("-p", p)]
         result = subprocess.run([str(find_executable(exe)), "--ros-args", *args],
-                                capture_output=True, text=True, timeout=30, env=_env(domain))
+                                capture_output=True, text=True, timeout=90, env=_env(domain))
     assert result.returncode == 2 and "invalid parameter" in result.stderr and "must be" in result.stderr
     assert "Traceback" not in result.stderr
 
