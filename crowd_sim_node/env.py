@@ -294,11 +294,16 @@ class BatchCrowdSim:
         self.reach_count = np.where(live[:, None], counted, self.reach_count)
         regoaled = live[:, None] & (self.reach_count >= cfg.regoal_steps)
         for b, i in zip(*np.nonzero(regoaled)):
-            # Goals are drawn one human at a time, each rejected against the goals as they stand then.
-            goals = [self.robot_goal[b]] + list(self.human_goal[b])
-            radii = [cfg.robot_radius] + list(self.human_radius[b])
-            self._new_goal(b, i, sample_new_goal(self._rngs[b], cfg, goals, radii))
+            self._draw_new_goal(int(b), int(i))
         return regoaled
+
+    def _draw_new_goal(self, b: int, i: int) -> None:
+        """A re-goal for human ``i`` of episode ``b``. Goals are drawn one human at a time (in index order),
+        each rejected against the goals as they stand then."""
+        cfg = self.cfg
+        goals = [self.robot_goal[b]] + list(self.human_goal[b])
+        radii = [cfg.robot_radius] + list(self.human_radius[b])
+        self._new_goal(b, i, sample_new_goal(self._rngs[b], cfg, goals, radii))
 
 
 def _checked_array(value, shape: tuple[int, ...], name: str, layout: str) -> np.ndarray:
@@ -443,10 +448,7 @@ class CrowdSim:
         regoaled = np.zeros(len(counts), dtype=bool)
         for i in [i for i, count in enumerate(counts) if count >= cfg.regoal_steps]:
             regoaled[i] = True
-            # Goals are drawn one human at a time, each rejected against the goals as they stand then.
-            goals = [b.robot_goal[0]] + list(b.human_goal[0])
-            radii_now = [cfg.robot_radius] + list(b.human_radius[0])
-            b._new_goal(0, int(i), sample_new_goal(b._rngs[0], cfg, goals, radii_now))
+            b._draw_new_goal(0, i)
         return regoaled
 
     def observe(self) -> Observation:

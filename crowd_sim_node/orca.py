@@ -36,27 +36,25 @@ class CentralizedOrca:
         self.time_step = float(time_step)
         self._sim: pyrvo.RVOSimulator | None = None
         self._radii: list[float] | None = None
-        self._given_radii: list[float] | None = None
+        """The radii the simulator's agents were given (before padding)."""
 
-    def _ensure(self, radii) -> pyrvo.RVOSimulator:
-        if self._sim is not None and radii == self._given_radii:  # the usual step: nothing changed
+    def _ensure(self, radii: list) -> pyrvo.RVOSimulator:
+        if self._sim is not None and radii == self._radii:  # the usual step: nothing changed
             return self._sim
-        self._given_radii = list(radii)
-        radii_list = [float(r) + self.cfg.radius_padding for r in radii]
-        if self._sim is None or self._sim.get_num_agents() != len(radii_list):
+        padded = [float(r) + self.cfg.radius_padding for r in radii]
+        if self._sim is None or self._sim.get_num_agents() != len(padded):
             c = self.cfg
-            sim = pyrvo.RVOSimulator(
+            self._sim = pyrvo.RVOSimulator(
                 self.time_step, c.neighbor_dist, c.max_neighbors, c.time_horizon,
                 c.time_horizon_obst, 0.3, c.max_speed,
             )
-            for r in radii_list:
-                sim.add_agent((0.0, 0.0), c.neighbor_dist, c.max_neighbors, c.time_horizon,
-                              c.time_horizon_obst, r, c.max_speed, (0.0, 0.0))
-            self._sim, self._radii = sim, radii_list
-        elif radii_list != self._radii:
-            for i, r in enumerate(radii_list):
+            for r in padded:
+                self._sim.add_agent((0.0, 0.0), c.neighbor_dist, c.max_neighbors, c.time_horizon,
+                                    c.time_horizon_obst, r, c.max_speed, (0.0, 0.0))
+        else:
+            for i, r in enumerate(padded):
                 self._sim.set_agent_radius(i, r)
-            self._radii = radii_list
+        self._radii = list(radii)
         return self._sim
 
     def step(self, position: np.ndarray, velocity: np.ndarray, goal: np.ndarray,

@@ -139,8 +139,9 @@ def compute_reward_one(robot_pos: tuple[float, float], robot_next_pos: tuple[flo
     min_sep = min(separations) if separations else float("inf")
     terms = [cfg.discomfort_factor * (sep - cfg.discomfort_dist) for sep in separations if sep < cfg.discomfort_dist]
     if len(terms) > 1:  # numpy's summation order over all N (zeros included), exactly
-        discomfort = float(np.where(np.array(separations) < cfg.discomfort_dist,
-                                    cfg.discomfort_factor * (np.array(separations) - cfg.discomfort_dist), 0.0).sum())
+        sep = np.array(separations)
+        discomfort = float(np.where(sep < cfg.discomfort_dist, cfg.discomfort_factor * (sep - cfg.discomfort_dist),
+                                    0.0).sum())
     else:
         discomfort = terms[0] if terms else 0.0
     gx, gy = goal
