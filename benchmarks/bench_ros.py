@@ -1,6 +1,7 @@
 """ROS layer benchmarks: planner node state->command latency, and lockstep simulation speed.
 
-    . scripts/env.sh && python benchmarks/bench_ros.py [--states 300] [--episodes 10] [--model PATH]
+    . scripts/env.sh && python benchmarks/bench_ros.py [--states 300] [--episodes 30] [--rounds 3] [--model PATH]
+                                                       [--lockstep-only]
 
 1. **Planner latency**: the colcon-installed ``planner`` runs as its own process (lockstep, one torch
    thread); this process publishes a state (``/odom`` + ``/humans``, new stamp) and times the wall
@@ -9,8 +10,10 @@
    dueling_dqn on ``--model``, the shipped model, or else an untrained network of the shipped sizes
    (latency does not depend on the weights).
 2. **Lockstep speed**: ``crowd_sim`` + ``planner`` (orca) + ``recorder`` as three processes for
-   ``--episodes`` episodes; sim seconds per wall second between the first ``/clock`` and the last
-   ``/crowd_sim/episode`` report seen by a probe in this process; plus the same two nodes in one
+   ``--episodes`` episodes; sim seconds per wall second between the first and the last
+   ``/crowd_sim/episode`` report seen by a probe in this process, and the CPU each process spent per
+   step; every node on rclpy's ``SingleThreadedExecutor`` and on our ``LeanExecutor``
+   (``SG_DQN_NAV_EXECUTOR``), alternating for ``--rounds`` rounds; plus the sim and planner nodes in one
    process on one executor (no recorder), for comparison.
 """
 from __future__ import annotations
@@ -35,6 +38,7 @@ from crowd_sim_node.env import CrowdSim  # noqa: E402
 from msg_adapters import EpisodeReport, from_diagnostic_array  # noqa: E402
 from msg_adapters import topics as T  # noqa: E402
 from sg_dqn_nav.ros.executables import find_executable  # noqa: E402
+from sg_dqn_nav.ros.spin import EXECUTOR_ENV  # noqa: E402
 from sg_dqn_nav.ros.testing import (StateProbe, executor_with, params, ros_context, spin_future,  # noqa: E402
                                     spin_until)
 
@@ -108,45 +112,60 @@ def planner_latency(policy: str, model: str, states, warmup: int = 20) -> dict:
             "n": len(lat)}
 
 
-def lockstep_speed_processes(episodes: int, marker_period: float | None = None) -> dict:
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of process ``pid`` so far (Linux /proc)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def lockstep_speed_processes(episodes: int, marker_period: float | None = None, recorder: bool = True) -> dict:
+    """Sim seconds per wall second of lockstep ORCA episodes in three processes (sim, planner and, unless
+    ``recorder`` is false, recorder), and each process's CPU ms per step. Timed from the first episode report to
+    the last, so start-up (imports, discovery) is left out. The probe here listens to the episode reports
+    only: it adds no work per step (the simulator waits for the planner and the recorder only)."""
     from rclpy.node import Node
 
     with ros_context() as (context, domain), tempfile.TemporaryDirectory() as tmp:
         env = _env(domain)
         exe = {n: str(find_executable(n)) for n in ("crowd_sim", "planner", "recorder")}
-        procs = [
-            subprocess.Popen([exe["recorder"], "--ros-args", "-p", f"output_dir:={tmp}", "-p", "use_sim_time:=true"],
-                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL),
-            subprocess.Popen([exe["planner"], "--ros-args", "-p", "policy:=orca", "-p", "lockstep:=true",
-                              "-p", "use_sim_time:=true"], env=env, stdout=subprocess.DEVNULL,
-                             stderr=subprocess.DEVNULL),
-        ]
+        procs = {
+            "planner": subprocess.Popen([exe["planner"], "--ros-args", "-p", "policy:=orca", "-p", "lockstep:=true",
+                                         "-p", "use_sim_time:=true"], env=env, stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.DEVNULL),
+        }
+        if recorder:
+            procs["recorder"] = subprocess.Popen([exe["recorder"], "--ros-args", "-p", f"output_dir:={tmp}",
+                                                  "-p", "use_sim_time:=true"],
+                                                 env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         probe = Node("speed_probe", context=context)
-        first_clock, reports = [], []
-        probe.create_subscription(T.TOPICS[T.CLOCK].msg_type, T.CLOCK,
-                                  lambda m: first_clock or first_clock.append(time.perf_counter()), T.CLOCK_QOS)
-        for name in (T.ODOM, T.HUMANS):  # the simulator waits for this probe too (3 subscribers)
-            probe.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
-        probe.create_subscription(
-            T.TOPICS[T.EPISODE].msg_type, T.EPISODE,
-            lambda m: reports.append((time.perf_counter(), from_diagnostic_array(m, EpisodeReport))), T.REPORT_QOS)
-        sim = subprocess.Popen([exe["crowd_sim"], "--ros-args", "-p", "lockstep:=true", "-p", f"episodes:={episodes}",
-                                "-p", "wait_for_subscribers:=3", "-p", "cmd_timeout:=2.0",
-                                "-p", "startup_timeout:=60.0"]
-                               + ([] if marker_period is None else ["-p", f"marker_period:={marker_period}"]),
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        reports, cpu = [], []
+
+        def on_report(msg) -> None:
+            reports.append((time.perf_counter(), from_diagnostic_array(msg, EpisodeReport)))
+            if len(reports) in (1, episodes):
+                cpu.append({name: cpu_seconds(proc.pid) for name, proc in procs.items()})
+
+        probe.create_subscription(T.TOPICS[T.EPISODE].msg_type, T.EPISODE, on_report, T.REPORT_QOS)
+        procs["crowd_sim"] = subprocess.Popen(
+            [exe["crowd_sim"], "--ros-args", "-p", "lockstep:=true", "-p", f"episodes:={episodes}",
+             "-p", f"wait_for_subscribers:={len(procs)}", "-p", "cmd_timeout:=2.0", "-p", "startup_timeout:=60.0"]
+            + ([] if marker_period is None else ["-p", f"marker_period:={marker_period}"]),
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        sim = procs["crowd_sim"]
         try:
             spin_until(executor_with(context, probe), lambda: len(reports) == episodes or sim.poll() is not None,
                        timeout_s=300, what="the episodes")
             if len(reports) != episodes:
                 raise RuntimeError(f"crowd_sim exited with {sim.returncode} after {len(reports)} episode(s)")
         finally:
-            for proc in [sim] + procs:
+            for proc in procs.values():
                 _stop(proc)
-    wall = reports[-1][0] - first_clock[0]
-    sim_time = sum(r.time for _, r in reports)
-    return {"episodes": episodes, "sim_s": sim_time, "wall_s": wall, "x_real_time": sim_time / wall,
-            "steps_per_s": sum(r.steps for _, r in reports) / wall}
+    timed = [r for _, r in reports[1:]]  # the episodes after the first report
+    wall = reports[-1][0] - reports[0][0]
+    steps = sum(r.steps for r in timed)
+    return {"episodes": len(timed), "sim_s": sum(r.time for r in timed), "wall_s": wall,
+            "x_real_time": sum(r.time for r in timed) / wall, "steps_per_s": steps / wall,
+            "cpu_ms_per_step": {name: (cpu[1][name] - cpu[0][name]) / steps * 1e3 for name in cpu[0]}}
 
 
 def lockstep_speed_in_process(episodes: int) -> dict:
@@ -170,15 +189,19 @@ def lockstep_speed_in_process(episodes: int) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--states", type=int, default=300)
-    parser.add_argument("--episodes", type=int, default=10)
+    parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument("--rounds", type=int, default=3, help="lockstep rounds per executor")
+    parser.add_argument("--lockstep-only", action="store_true", help="skip the planner latency")
     parser.add_argument("--model", default=None, help="SG-DQN checkpoint (default: shipped, else untrained)")
     args = parser.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # run the finally blocks: stop the child processes
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f}")
-    states = episode_states(args.states)
+    states = [] if args.lockstep_only else episode_states(args.states)
     with tempfile.TemporaryDirectory() as tmp:
         model = args.model
+        if args.lockstep_only:
+            states = []
         if model is None:
             try:
                 from sg_dqn_nav.sgdqn import shipped_model
@@ -187,16 +210,26 @@ def main() -> int:
             except FileNotFoundError:
                 model = str(untrained_checkpoint(Path(tmp)))
                 print("sg_dqn/dueling_dqn: no shipped model, timing an untrained network of the same size")
-        print(f"\nplanner node latency, state published -> /cmd_vel received ({args.states} states, 5 humans):")
-        for policy in ("orca", "dueling_dqn", "sg_dqn"):
+        if states:
+            print(f"\nplanner node latency, state published -> /cmd_vel received ({args.states} states, 5 humans):")
+        for policy in ("orca", "dueling_dqn", "sg_dqn") if states else ():
             r = planner_latency(policy, "" if policy == "orca" else model, states)
             print(f"  {policy:12s} p50 {r['p50']:6.2f} ms   p99 {r['p99']:6.2f} ms   mean {r['mean']:6.2f} ms")
-    print(f"\nlockstep simulation speed, orca, {args.episodes} episodes:")
-    for period in (None, 0.0):  # the default marker_period, then a MarkerArray for every state (before 2026-12-17)
-        r = lockstep_speed_processes(args.episodes, period)
-        label = "default markers" if period is None else "markers every state"
-        print(f"  3 processes (sim, planner, recorder), {label}: {r['x_real_time']:6.1f}x real time "
-              f"({r['steps_per_s']:.0f} steps/s, {r['sim_s']:.1f} sim s in {r['wall_s']:.2f} wall s)")
+    print(f"\nlockstep simulation speed, orca, {args.episodes} episodes (timed after the first), three processes "
+          f"(sim, planner, recorder), the executor of every node alternating, {args.rounds} rounds:")
+    runs: dict[str, list[dict]] = {"rclpy": [], "lean": []}
+    for _ in range(args.rounds):
+        for choice, results in runs.items():  # interleaved: both see the same machine
+            os.environ[EXECUTOR_ENV] = choice
+            results.append(lockstep_speed_processes(args.episodes))
+            r = results[-1]
+            cpu = ", ".join(f"{name} {ms:.2f}" for name, ms in r["cpu_ms_per_step"].items())
+            print(f"  {choice:5s} executor: {r['x_real_time']:6.1f}x real time ({r['steps_per_s']:.0f} steps/s; "
+                  f"CPU ms per step: {cpu})")
+    os.environ.pop(EXECUTOR_ENV)
+    for choice, results in runs.items():
+        speeds = sorted(r["x_real_time"] for r in results)
+        print(f"  median, {choice} executor: {speeds[len(speeds) // 2]:.1f}x real time")
     r = lockstep_speed_in_process(args.episodes)
     print(f"  1 process, 1 executor (sim, planner): {r['x_real_time']:6.1f}x real time "
           f"({r['steps_per_s']:.0f} steps/s, {r['sim_s']:.1f} sim s in {r['wall_s']:.2f} wall s)")

@@ -214,3 +214,71 @@ def test_a_killed_demo_leaves_no_node_running(tmp_path):
     while _pids_with(marker) & children:
         assert time.monotonic() < deadline, f"still running after the demo died: {_pids_with(marker) & children}"
         time.sleep(0.2)
+
+
+def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp_path):
+    """A real SIGKILL inside a bag write: the recorder is frozen (SIGSTOP) as soon as a ``.partial`` folder
+    appears, and killed only if the folder is still there, i.e. the write is under way (otherwise it is let go
+    and the next write is tried). Every bag written before is complete and readable with rosbags and the mcap
+    reader; the interrupted one is the ``.partial`` folder, which bag-metrics reports, not a bag."""
+    from mcap.reader import make_reader
+    from rclpy.node import Node
+
+    from sg_dqn_nav.ros.bags import PARTIAL_SUFFIX, bag_metrics
+
+    def partial_folders() -> list:
+        return [p for p in tmp_path.iterdir() if p.name.endswith(PARTIAL_SUFFIX)]
+
+    with ros_context() as (context, domain):
+        env = _env(domain)
+        recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
+                                     f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
+                                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        planner = subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
+                                    "lockstep:=true", "-p", "use_sim_time:=true"],
+                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        probe = Node("write_kill_probe", context=context)
+        for name in (T.ODOM, T.HUMANS):  # the simulator also waits for this probe (3 subscribers)
+            probe.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
+        sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
+                                "-p", "wait_for_subscribers:=3", "-p", "episodes:=200"],
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        killed_inside = False
+        try:
+            spin_until(executor_with(context, probe), lambda: any(
+                not p.parent.name.endswith(PARTIAL_SUFFIX) for p in tmp_path.glob("*/metadata.yaml")),
+                timeout_s=90, what="the first bag")
+            deadline = time.monotonic() + 90
+            while not killed_inside and time.monotonic() < deadline and sim.poll() is None:
+                if not partial_folders():
+                    time.sleep(0.0002)  # polling the folder, not waiting for an event to happen
+                    continue
+                recorder.send_signal(signal.SIGSTOP)
+                if partial_folders():  # frozen inside the write
+                    recorder.kill()
+                    killed_inside = True
+                else:  # the write had finished: let it go on to the next episode
+                    recorder.send_signal(signal.SIGCONT)
+            recorder.wait(timeout=15)
+        finally:
+            for proc in (sim, planner, recorder):
+                if proc.poll() is None:
+                    proc.send_signal(signal.SIGCONT)
+                    proc.send_signal(signal.SIGINT)
+                    try:
+                        proc.wait(timeout=15)
+                    except subprocess.TimeoutExpired:
+                        proc.kill()
+                        proc.wait()
+    assert killed_inside, "no bag write was caught under way"
+    bags = find_bags(tmp_path)
+    assert bags and len(partial_folders()) == 1
+    for bag in bags:  # everything written before the kill is whole
+        content = read_bag(bag)
+        assert content.report is not None and len(content.steps) == content.report.steps
+        with open(next(bag.glob("*.mcap")), "rb") as f:
+            assert sum(1 for _ in make_reader(f).iter_messages()) == sum(content.counts.values())
+    groups = bag_metrics(tmp_path)
+    assert groups[0][0]["bags"] == len(bags)
+    assert [message for _, message in groups[0][0]["skipped_bags"]] == [
+        f"{partial_folders()[0]}: unfinished bag (the recorder was killed while writing it)"]

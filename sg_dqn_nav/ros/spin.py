@@ -7,6 +7,7 @@ every ``main`` must still exit 0.
 """
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -21,21 +22,48 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 
+from .executor import LeanExecutor
+
+EXECUTOR_ENV = "SG_DQN_NAV_EXECUTOR"
+"""Environment variable: ``lean`` (default, :class:`LeanExecutor`) or ``rclpy`` (rclpy's
+``SingleThreadedExecutor``), for every node of this package's executables."""
+
+
+EXECUTORS = {"lean": LeanExecutor, "rclpy": SingleThreadedExecutor}
+
+
+def executor_class() -> type[SingleThreadedExecutor]:
+    """The executor class chosen by ``EXECUTOR_ENV``. :raises ValueError: for another value."""
+    choice = os.environ.get(EXECUTOR_ENV, "lean")
+    if choice not in EXECUTORS:
+        raise ValueError(f"{EXECUTOR_ENV}={choice!r}: expected one of {', '.join(EXECUTORS)}")
+    return EXECUTORS[choice]
+
+
+def make_executor(context) -> SingleThreadedExecutor:
+    """The executor our executables spin in (see ``EXECUTOR_ENV``)."""
+    return executor_class()(context=context)
+
 
 def spin(node: Node, until: Future | None = None) -> None:
-    """``rclpy.spin(node)``, or ``rclpy.spin_until_future_complete(node, until)``.
+    """Spin ``node`` until shutdown, or until the future ``until`` is done.
 
     :raises ExternalShutdownException: when the context was shut down (by a signal), however rclpy noticed.
     """
+    executor = make_executor(node.context)
+    executor.add_node(node)
     try:
         if until is None:
-            rclpy.spin(node)
+            executor.spin()
         else:
-            rclpy.spin_until_future_complete(node, until)
+            executor.spin_until_future_complete(until)
     except _rclpy.RCLError:
         if node.context.ok():
             raise
         raise ExternalShutdownException() from None
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
 
 
 def _spin_then_drain(node: Node, received: Callable[[Node], int], drain_s: float, quiet_s: float = 0.02) -> None:
@@ -44,7 +72,7 @@ def _spin_then_drain(node: Node, received: Callable[[Node], int], drain_s: float
     flag (rclpy's own handlers are off, so the context stays valid while draining)."""
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
-    executor = SingleThreadedExecutor(context=node.context)
+    executor = make_executor(node.context)
     executor.add_node(node)
     try:
         while not stop.is_set() and node.context.ok():
@@ -76,6 +104,11 @@ def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = 
         changing (at most that long) before ``on_exit`` (the recorder: nothing DDS still holds is lost).
     :return: the process exit code.
     """
+    try:
+        executor_class()
+    except ValueError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
     if drain is not None:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     else:

@@ -108,7 +108,11 @@ def publisher_of(node: Node, topic: str):
 
 
 def executor_with(context: rclpy.Context, *nodes: Node) -> SingleThreadedExecutor:
-    executor = SingleThreadedExecutor(context=context)
+    """The executables' executor (``spin.make_executor``: LeanExecutor unless SG_DQN_NAV_EXECUTOR says) with
+    ``nodes`` added, so that in-process tests run what the processes run."""
+    from .spin import make_executor
+
+    executor = make_executor(context)
     for node in nodes:
         executor.add_node(node)
     return executor

@@ -1,0 +1,132 @@
+"""LeanExecutor (sg_dqn_nav/ros/executor.py) runs what rclpy's SingleThreadedExecutor runs, for every kind of
+entity our nodes have, and hands the rest to rclpy. One rclpy Context and ROS_DOMAIN_ID per test; bounded spins,
+no sleeps."""
+import threading
+
+import pytest
+
+pytest.importorskip("rclpy")
+
+from rcl_interfaces.srv import GetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
+from rclpy.task import Future  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from sg_dqn_nav.ros.executor import LeanExecutor  # noqa: E402
+from sg_dqn_nav.ros.spin import EXECUTOR_ENV, run_node  # noqa: E402
+from sg_dqn_nav.ros.testing import ros_context, spin_until  # noqa: E402
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture
+def context():
+    with ros_context() as (ctx, _):
+        yield ctx
+
+
+def _lean(context, *nodes) -> LeanExecutor:
+    executor = LeanExecutor(context=context)
+    for node in nodes:
+        executor.add_node(node)
+    return executor
+
+
+def test_messages_timers_and_message_info_are_delivered_in_order(context):
+    a, b = Node("a", context=context), Node("b", context=context)
+    plain, with_info, raw, ticks = [], [], [], []
+    b.create_subscription(String, "t", lambda m: plain.append(m.data), 10)
+    b.create_subscription(String, "t", lambda m, info: with_info.append((m.data, info)), 10)
+    b.create_subscription(String, "t", raw.append, 10, raw=True)
+    a.create_timer(0.001, lambda: ticks.append(1))
+    pub = a.create_publisher(String, "t", 10)
+    executor = _lean(context, a, b)
+    spin_until(executor, lambda: pub.get_subscription_count() == 3, what="matching")
+    for i in range(5):
+        pub.publish(String(data=str(i)))
+    spin_until(executor, lambda: len(plain) == len(with_info) == len(raw) == 5 and len(ticks) >= 3,
+               what="5 messages on each subscription and 3 timer calls")
+    assert plain == [m for m, _ in with_info] == ["0", "1", "2", "3", "4"]
+    assert all(info["source_timestamp"] > 0 for _, info in with_info)
+    assert all(isinstance(r, bytes) and r.endswith(b"4\x00") is (i == 4) for i, r in enumerate(raw))
+    assert executor.fallback_spins == 0  # all of it on the lean path
+
+
+def test_parameter_services_answer_a_client_in_another_executor(context):
+    server, client_node = Node("server", context=context), Node("client", context=context)
+    server.declare_parameter("answer", 42)
+    lean = _lean(context, server)
+    stop = threading.Event()
+    spinner = threading.Thread(target=lambda: [lean.spin_once(timeout_sec=0.05) for _ in iter(stop.is_set, True)])
+    spinner.start()
+    try:
+        client = client_node.create_client(GetParameters, "/server/get_parameters")
+        assert client.wait_for_service(timeout_sec=10)
+        future = client.call_async(GetParameters.Request(names=["answer"]))
+        other = SingleThreadedExecutor(context=context)
+        other.add_node(client_node)
+        other.spin_until_future_complete(future, timeout_sec=10)
+    finally:
+        stop.set()
+        spinner.join(10)
+    assert future.done() and future.result().values[0].integer_value == 42
+
+
+def test_entities_created_or_destroyed_while_spinning_are_picked_up(context):
+    a = Node("a", context=context)
+    executor = _lean(context, a)
+    executor.spin_once(timeout_sec=0)
+    got = []
+    sub = a.create_subscription(String, "late", lambda m: got.append(m.data), 10)
+    pub = a.create_publisher(String, "late", 10)
+    spin_until(executor, lambda: pub.get_subscription_count() == 1, what="matching")
+    pub.publish(String(data="first"))
+    spin_until(executor, lambda: got == ["first"], what="the new subscription's message")
+    a.destroy_subscription(sub)
+    pub.publish(String(data="second"))
+    for _ in range(5):
+        executor.spin_once(timeout_sec=0.01)  # a destroyed subscription is not waited on (no InvalidHandle)
+    assert got == ["first"]
+
+
+def test_spin_until_future_complete_returns_on_the_future_and_on_its_timeout(context):
+    a = Node("a", context=context)
+    done = Future()
+    a.create_timer(0.01, lambda: done.done() or done.set_result("ok"))
+    executor = _lean(context, a)
+    executor.spin_until_future_complete(done, timeout_sec=10)
+    assert done.result() == "ok"
+    never = Future()
+    executor.spin_until_future_complete(never, timeout_sec=0.05)  # returns: bounded by the timeout
+    assert not never.done()
+
+
+def test_coroutine_callbacks_and_qos_events_go_through_rclpy(context):
+    a, b = Node("a", context=context), Node("b", context=context)
+    got, events = [], []
+
+    async def on_message(msg):
+        got.append(msg.data)
+
+    b.create_subscription(String, "co", on_message, 10)
+    pub = a.create_publisher(String, "co", 10)
+    # A reliable reader and a best-effort writer: an incompatible-QoS event on the reader.
+    b.create_subscription(String, "qos", lambda m: None, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE),
+                          event_callbacks=SubscriptionEventCallbacks(incompatible_qos=events.append))
+    a.create_publisher(String, "qos", QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    executor = _lean(context, a, b)
+    spin_until(executor, lambda: pub.get_subscription_count() == 1 and events, what="matching and the QoS event")
+    pub.publish(String(data="async"))
+    spin_until(executor, lambda: got == ["async"], what="the coroutine callback")
+    assert executor.fallback_spins > 0  # the coroutine callback made it use rclpy's path
+    assert events[0].total_count >= 1
+
+
+def test_an_unknown_executor_choice_is_one_line_and_exit_2(monkeypatch, capsys):
+    monkeypatch.setenv(EXECUTOR_ENV, "fastest")
+    assert run_node("planner", lambda: pytest.fail("no node is built"), []) == 2
+    err = capsys.readouterr().err
+    assert "SG_DQN_NAV_EXECUTOR='fastest'" in err and "lean" in err and "Traceback" not in err
