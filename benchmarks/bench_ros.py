@@ -122,8 +122,9 @@ def lockstep_speed_processes(episodes: int, marker_period: float | None = None, 
     """Sim seconds per wall second of lockstep ORCA episodes in three processes (sim, planner and, unless
     ``recorder`` is false, recorder), and each process's CPU ms per step. Timed from the first episode report to
     the last, so start-up (imports, discovery) is left out. The probe here listens to the episode reports
-    only: it adds no work per step (the simulator waits for the planner and the recorder only)."""
+    only: it adds no work per step."""
     from rclpy.node import Node
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     with ros_context() as (context, domain), tempfile.TemporaryDirectory() as tmp:
         env = _env(domain)
@@ -146,9 +147,16 @@ def lockstep_speed_processes(episodes: int, marker_period: float | None = None, 
                 cpu.append({name: cpu_seconds(proc.pid) for name, proc in procs.items()})
 
         probe.create_subscription(T.TOPICS[T.EPISODE].msg_type, T.EPISODE, on_report, T.REPORT_QOS)
+        # The simulator waits for these two readers too, so it starts only once this process is discovered (else
+        # the first reports can reach the probe late, in a burst). Their node is never spun: DDS keeps the
+        # latest state in a best-effort depth-1 queue and nothing here takes it (no work per step).
+        listener = Node("speed_probe_listener", context=context)
+        unread = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        for name in (T.ODOM, T.HUMANS):
+            listener.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, unread)
         procs["crowd_sim"] = subprocess.Popen(
             [exe["crowd_sim"], "--ros-args", "-p", "lockstep:=true", "-p", f"episodes:={episodes}",
-             "-p", f"wait_for_subscribers:={len(procs)}", "-p", "cmd_timeout:=2.0", "-p", "startup_timeout:=60.0"]
+             "-p", f"wait_for_subscribers:={len(procs) + 1}", "-p", "cmd_timeout:=2.0", "-p", "startup_timeout:=60.0"]
             + ([] if marker_period is None else ["-p", f"marker_period:={marker_period}"]),
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         sim = procs["crowd_sim"]
@@ -162,6 +170,8 @@ def lockstep_speed_processes(episodes: int, marker_period: float | None = None, 
                 _stop(proc)
     timed = [r for _, r in reports[1:]]  # the episodes after the first report
     wall = reports[-1][0] - reports[0][0]
+    if wall < sum(r.steps for r in timed) / 5000:  # > 5000 steps/s: the reports came in a burst
+        raise RuntimeError(f"{len(timed)} episode reports arrived within {wall * 1e3:.1f} ms: not a timing")
     steps = sum(r.steps for r in timed)
     return {"episodes": len(timed), "sim_s": sum(r.time for r in timed), "wall_s": wall,
             "x_real_time": sum(r.time for r in timed) / wall, "steps_per_s": steps / wall,

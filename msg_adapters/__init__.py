@@ -14,6 +14,8 @@ velocity command       geometry_msgs/Twist (body frame)    :mod:`msg_adapters.ro
 RViz display           visualization_msgs/MarkerArray      :mod:`msg_adapters.markers`
 step / episode report  diagnostic_msgs/DiagnosticArray     :mod:`msg_adapters.reports`
 stamps                 builtin_interfaces/Time, raw CDR    :mod:`msg_adapters.stamps`
+simulator state        Clock, Odometry, PointCloud2 as     :mod:`msg_adapters.cdr`
+                       CDR bytes (what the sim publishes)
 topic names, QoS       (the interface table)               :mod:`msg_adapters.topics`
 =====================  ==================================  =========================================
 

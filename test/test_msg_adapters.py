@@ -208,3 +208,45 @@ def test_topic_table_names_and_qos():
     assert T.spec_for("/crowd_sim/step").name == T.STEP and T.spec_for("/robot1/odom").name == T.ODOM
     with pytest.raises(ValueError, match="unknown topic"):
         T.spec_for("/scan")
+
+
+@pytest.mark.parametrize("frame_id, child_frame_id", [("odom", "base_link"), ("", ""), ("map", "b"), ("abcdefg", "xy")])
+def test_state_cdr_writers_give_what_rclpy_serializes(frame_id, child_frame_id):
+    """The simulator publishes these bytes (msg_adapters/cdr.py): every reader must decode exactly the message
+    the builders make, for strings of every length modulo the alignment, crowds of 0..11 and any stamp.
+    (Byte equality is not the test: Fast DDS leaves its alignment padding uninitialised.)"""
+    from nav_msgs.msg import Odometry
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2
+
+    from msg_adapters.cdr import clock_cdr, odometry_cdr, pointcloud_cdr
+
+    rng = np.random.default_rng(len(frame_id) * 7 + len(child_frame_id))
+    for n in range(12):
+        robot, humans = rng.normal(size=9) * 4, rng.normal(size=(n, 5)) * 4
+        stamp = int(rng.integers(0, 2**31 * 10**9 - 1))
+        odom = robot_to_odometry(robot, stamp, frame_id, child_frame_id)
+        raw = odometry_cdr(robot, stamp, frame_id, child_frame_id)
+        assert deserialize_message(raw, Odometry) == odom and len(raw) == len(serialize_message(odom))
+        cloud = humans_to_pointcloud(humans, stamp, frame_id)
+        raw = pointcloud_cdr(humans, stamp, frame_id)
+        assert deserialize_message(raw, PointCloud2) == cloud and len(raw) == len(serialize_message(cloud))
+        assert deserialize_message(clock_cdr(stamp), Clock) == Clock(clock=ns_to_time(stamp))
+
+
+def test_state_cdr_writers_refuse_what_the_builders_refuse():
+    from msg_adapters.cdr import clock_cdr, odometry_cdr, pointcloud_cdr
+
+    with pytest.raises(ValueError, match="NaN or inf"):
+        odometry_cdr([0, 0, 0, math.nan, 0.3, 0, 4, 1, 0], 0)
+    with pytest.raises(ValueError, match="shape"):
+        odometry_cdr(np.zeros(8), 0)
+    with pytest.raises(ValueError, match="NaN or inf"):
+        pointcloud_cdr([[0, 0, math.inf, 0, 0.3]], 0)
+    with pytest.raises(ValueError, match="shape"):
+        pointcloud_cdr(np.zeros((2, 4)), 0)
+    with pytest.raises(ValueError, match="float32"):
+        pointcloud_cdr([[1e39, 0, 0, 0, 0.3]], 0)
+    for bad in (-1, 2**31 * 10**9):
+        with pytest.raises(ValueError, match="time"):
+            clock_cdr(bad)

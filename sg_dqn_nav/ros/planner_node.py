@@ -39,6 +39,7 @@ or model that cannot be loaded ends the node at start-up with one line and exit 
 """
 from __future__ import annotations
 
+import gc
 import inspect
 import math
 import sys
@@ -343,8 +344,19 @@ class PlannerNode(Node):
                                                           self.get_clock().now().nanoseconds, level))
 
 
+def _ready_and_frozen() -> PlannerNode:
+    """The node, then what is alive at start-up (torch, the model, the prebuilt decisions: it stays alive)
+    taken out of the garbage collector's view, so that a full collection, which would scan all of it, cannot
+    stall a decision (p99 state->command latency 3.6 -> 3.3 ms, benchmarks/bench_ros.py, docs/results.md).
+    In the executable only: a process that builds many nodes (the tests) would pin their garbage."""
+    node = PlannerNode()
+    gc.collect()
+    gc.freeze()
+    return node
+
+
 def main(args: list[str] | None = None) -> int:
-    return run_node("planner", PlannerNode, args, user_errors=(PolicyUnavailable,))
+    return run_node("planner", _ready_and_frozen, args, user_errors=(PolicyUnavailable,))
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ Publishes (resolved names in the root namespace; QoS profiles from :mod:`msg_ada
 - ``/humans`` sensor_msgs/PointCloud2, STATE_QOS: the crowd, same stamp as ``/odom``.
 - ``/goal_pose`` geometry_msgs/PoseStamped, LATCHED_QOS (transient local, depth 1).
 - ``/crowd_sim/markers`` visualization_msgs/MarkerArray, MARKER_QOS (if ``publish_markers``; at most one per
-  ``marker_period`` wall seconds, none while nobody subscribes).
+  ``marker_period`` wall seconds besides the one of each episode's first state, none while nobody subscribes).
 - ``/crowd_sim/step`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: a :class:`~msg_adapters.StepReport`
   per step (reward, min separation, discomfort, outcome): what the bag metrics are computed from.
 - ``/crowd_sim/episode`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: an
@@ -44,10 +44,10 @@ from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.task import Future
-from rosgraph_msgs.msg import Clock as ClockMsg
 
-from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped, humans_to_pointcloud,
-                          ns_to_time, robot_to_odometry, to_diagnostic_array, twist_to_velocity)
+from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped, to_diagnostic_array,
+                          twist_to_velocity)
+from msg_adapters.cdr import clock_cdr, odometry_cdr, pointcloud_cdr
 from msg_adapters import topics as T
 from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
@@ -95,8 +95,8 @@ class CrowdSimSettings:
     """publish the RViz MarkerArray on crowd_sim/markers"""
     marker_period: float = 0.1
     """wall seconds between two MarkerArrays at least (display only: a fast lockstep run need not build one per
-    state, RViz cannot show them); 0 = one per state. Nothing is built while crowd_sim/markers has no
-    subscriber"""
+    state, RViz cannot show them), and one for the first state of every episode; 0 = one per state. Nothing is
+    built while crowd_sim/markers has no subscriber"""
     frame_id: str = "map"
     """world frame of the humans, the goal and the markers"""
     odom_frame_id: str = "odom"
@@ -253,6 +253,7 @@ class CrowdSimNode(Node):
         self._rewards, self._min_seps, self._discomfort = [], [], 0
         self._terminal = False
         self._latest_velocity, self._latest_cmd_ns = np.zeros(2), None
+        self._markers_sent_ns = -(1 << 62)  # every episode's first state has its markers (and so every bag)
         if publish_goal:
             self._publish_goal(self.now_ns)
         self._publish_state()
@@ -313,9 +314,9 @@ class CrowdSimNode(Node):
     def _publish_state(self) -> None:
         """Clock, odometry, crowd and markers of the current state, all stamped with the sim time."""
         obs, t = self._obs, self.now_ns
-        self._state_cache = [ClockMsg(clock=ns_to_time(t)),
-                             robot_to_odometry(obs.robot, t, self.p.odom_frame_id, self.p.base_frame_id),
-                             humans_to_pointcloud(obs.humans, t, self.p.frame_id)]
+        # Serialized here (msg_adapters.cdr: the bytes rclpy would send, a tenth of the Python work per step)
+        self._state_cache = [clock_cdr(t), odometry_cdr(obs.robot, t, self.p.odom_frame_id, self.p.base_frame_id),
+                             pointcloud_cdr(obs.humans, t, self.p.frame_id)]
         for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS), self._state_cache):
             self._pub[name].publish(msg)
         now = self._wall.now().nanoseconds

@@ -1,0 +1,118 @@
+"""The simulator's state messages serialized straight to CDR bytes (``Publisher.publish`` takes bytes).
+
+Why: in lockstep the simulator publishes a Clock, an Odometry and a PointCloud2 per step; building them as
+rclpy messages and letting rclpy convert and serialize them costs ~110 us a step in Python (docs/results.md),
+about a sixth of the simulator's share of the critical path. These writers produce the same bytes as
+``rclpy.serialization.serialize_message`` of the message that :func:`~msg_adapters.robot_to_odometry`,
+:func:`~msg_adapters.humans_to_pointcloud` and ``Clock(clock=ns_to_time(t))`` build (test_msg_adapters.py
+compares them byte for byte), after the same checks.
+
+Layout: XCDR1 little endian as Fast DDS writes it (encapsulation header ``00 01 00 00``; primitives aligned to
+their size, counted from the byte after the header; strings as uint32 length with the terminating NUL).
+"""
+from __future__ import annotations
+
+import functools
+import math
+import struct
+
+import numpy as np
+
+from .humans import HUMAN_FIELDS
+from .robot import _finite, _rotate, yaw_to_quaternion
+from .stamps import NS_PER_S
+
+_HEADER = b"\x00\x01\x00\x00"
+_FLOAT32, _UINT32 = 7, 6  # sensor_msgs/PointField datatypes
+
+
+def _time(ns: int) -> bytes:
+    ns = int(ns)
+    if ns < 0:
+        raise ValueError(f"a ROS time must be >= 0 ns, got {ns}")
+    sec, nanosec = divmod(ns, NS_PER_S)
+    if sec >= 2**31:
+        raise ValueError(f"time {ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
+    return struct.pack("<iI", sec, nanosec)
+
+
+def _string(text: str, offset: int) -> tuple[bytes, int]:
+    """A CDR string at ``offset`` (bytes after the encapsulation header): padding to 4, length, text, NUL."""
+    data = text.encode() + b"\x00"
+    pad = -offset % 4
+    out = b"\x00" * pad + struct.pack("<I", len(data)) + data
+    return out, offset + len(out)
+
+
+def clock_cdr(stamp_ns: int) -> bytes:
+    """rosgraph_msgs/Clock at ``stamp_ns``."""
+    return _HEADER + _time(stamp_ns)
+
+
+def _stamped_header(stamp_ns: int, frame_id: str) -> tuple[bytes, int]:
+    frame, offset = _string(frame_id, 8)
+    return _time(stamp_ns) + frame, offset
+
+
+_ZERO_COVARIANCE = bytes(36 * 8)
+
+
+def odometry_cdr(robot, stamp_ns: int, frame_id: str = "odom", child_frame_id: str = "base_link") -> bytes:
+    """nav_msgs/Odometry of robot state (9,), as :func:`~msg_adapters.robot_to_odometry` builds it."""
+    r = np.asarray(robot, dtype=np.float64)
+    if r.shape != (9,):
+        raise ValueError(f"robot state must have shape (9,) [px, py, vx, vy, radius, gx, gy, v_pref, theta], "
+                         f"got {r.shape}")
+    values = r.tolist()
+    _finite(values, "robot state")
+    header, offset = _stamped_header(stamp_ns, frame_id)
+    child, offset = _string(child_frame_id, offset)
+    pad = -offset % 8
+    qx, qy, qz, qw = yaw_to_quaternion(values[8])
+    vx, vy = _rotate(values[2], values[3], -values[8])
+    pose = struct.pack("<7d", values[0], values[1], 0.0, qx, qy, qz, qw)
+    twist = struct.pack("<6d", vx, vy, 0.0, 0.0, 0.0, 0.0)
+    return b"".join((_HEADER, header, child, b"\x00" * pad, pose, _ZERO_COVARIANCE, twist, _ZERO_COVARIANCE))
+
+
+@functools.lru_cache(maxsize=8)
+def _fields_cdr(offset: int) -> tuple[bytes, int]:
+    """The fields sequence (x, y, vx, vy, radius: FLOAT32; id: UINT32; count 1) starting at ``offset``."""
+    out = [struct.pack("<I", len(HUMAN_FIELDS) + 1)]
+    offset += 4
+    for i, name in enumerate((*HUMAN_FIELDS, "id")):
+        text, offset = _string(name, offset)
+        pad = -offset % 4  # offset (uint32) after the name
+        out += [text, b"\x00" * pad, struct.pack("<I", 4 * i)]
+        offset += pad + 4
+        out.append(struct.pack("<B", _UINT32 if name == "id" else _FLOAT32))
+        offset += 1
+        pad = -offset % 4  # count (uint32)
+        out += [b"\x00" * pad, struct.pack("<I", 1)]
+        offset += pad + 4
+    return b"".join(out), offset
+
+
+def pointcloud_cdr(humans, stamp_ns: int, frame_id: str = "map") -> bytes:
+    """sensor_msgs/PointCloud2 of humans (N, 5), as :func:`~msg_adapters.humans_to_pointcloud` builds it
+    (ids 0..N-1)."""
+    h = np.asarray(humans, dtype=np.float64)
+    if h.size == 0:
+        h = h.reshape(0, 5)
+    if h.ndim != 2 or h.shape[1] != 5:
+        raise ValueError(f"humans must have shape (N, 5) [px, py, vx, vy, radius], got {h.shape}")
+    rows = h.tolist()
+    if not all(math.isfinite(v) for row in rows for v in row):
+        raise ValueError("human states contain NaN or inf")
+    n = len(rows)
+    try:  # float32 fields, uint32 id: one point of 24 bytes per human
+        data = struct.pack("<" + "5fI" * n, *[v for i, row in enumerate(rows) for v in (*row, i)])
+    except OverflowError:
+        raise ValueError("a human state does not fit float32") from None
+    header, offset = _stamped_header(stamp_ns, frame_id)
+    pad = -offset % 4
+    fields, offset = _fields_cdr(offset + pad + 8)  # after height, width
+    # is_bigendian (bool), then point_step / row_step (uint32, aligned), data (uint32 length + bytes), is_dense
+    pad2 = -(offset + 1) % 4
+    return b"".join((_HEADER, header, b"\x00" * pad, struct.pack("<II", 1, n), fields, b"\x00" * (1 + pad2),
+                     struct.pack("<III", 24, 24 * n, len(data)), data, b"\x01"))
