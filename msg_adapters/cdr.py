@@ -20,20 +20,14 @@ import numpy as np
 
 from .humans import HUMAN_FIELDS
 from .robot import _finite, _rotate, yaw_to_quaternion
-from .stamps import NS_PER_S
+from .stamps import split_ns
 
 _HEADER = b"\x00\x01\x00\x00"
 _FLOAT32, _UINT32 = 7, 6  # sensor_msgs/PointField datatypes
 
 
 def _time(ns: int) -> bytes:
-    ns = int(ns)
-    if ns < 0:
-        raise ValueError(f"a ROS time must be >= 0 ns, got {ns}")
-    sec, nanosec = divmod(ns, NS_PER_S)
-    if sec >= 2**31:
-        raise ValueError(f"time {ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
-    return struct.pack("<iI", sec, nanosec)
+    return struct.pack("<iI", *split_ns(ns))
 
 
 def _string(text: str, offset: int) -> tuple[bytes, int]:

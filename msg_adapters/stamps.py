@@ -22,14 +22,20 @@ STAMP_AT_START = frozenset({
 """Message types whose first field is a ``builtin_interfaces/Time`` (a header's stamp, or Clock)."""
 
 
-def ns_to_time(ns: int) -> Time:
-    """Non-negative integer nanoseconds -> builtin_interfaces/Time."""
+def split_ns(ns: int) -> tuple[int, int]:
+    """Non-negative integer nanoseconds -> (sec, nanosec) of a builtin_interfaces/Time (int32 seconds)."""
     ns = int(ns)
     if ns < 0:
         raise ValueError(f"a ROS time must be >= 0 ns, got {ns}")
     sec, nanosec = divmod(ns, NS_PER_S)
     if sec >= 2**31:
         raise ValueError(f"time {ns} ns does not fit builtin_interfaces/Time (int32 seconds)")
+    return sec, nanosec
+
+
+def ns_to_time(ns: int) -> Time:
+    """Non-negative integer nanoseconds -> builtin_interfaces/Time."""
+    sec, nanosec = split_ns(ns)
     return Time(sec=sec, nanosec=nanosec)
 
 

@@ -92,6 +92,34 @@ def test_entities_created_or_destroyed_while_spinning_are_picked_up(context):
     assert got == ["first"]
 
 
+def test_an_entity_destroyed_by_a_callback_is_skipped_if_it_was_ready_too(context):
+    """Two subscriptions ready after one wait; the first one's callback destroys the second: its queued turn
+    is skipped (rclpy's executor skips an invalid handle the same way), nothing raises."""
+    a = Node("a", context=context)
+    got, subs = [], {}
+
+    def first(msg):
+        got.append(("first", msg.data))
+        a.destroy_subscription(subs["second"])
+
+    subs["first"] = a.create_subscription(String, "one", first, 10)
+    subs["second"] = a.create_subscription(String, "two", lambda m: got.append(("second", m.data)), 10)
+    pubs = [a.create_publisher(String, name, 10) for name in ("one", "two")]
+    executor = _lean(context, a)
+    executor.spin_once(timeout_sec=0)  # builds the wait set
+    spin_until(executor, lambda: all(p.get_subscription_count() == 1 for p in pubs), what="matching")
+    ready = False
+    while not ready:  # publish both, then wait until one wait finds both ready
+        for p in pubs:
+            p.publish(String(data="x"))
+        executor._ready.clear()
+        ready = executor._wait(1_000_000_000) and len(executor._ready) == 2
+        got.clear() if not ready else None
+    for _ in range(3):
+        executor.spin_once(timeout_sec=0.01)
+    assert got == [("first", "x")]
+
+
 def test_spin_until_future_complete_returns_on_the_future_and_on_its_timeout(context):
     a = Node("a", context=context)
     done = Future()

@@ -216,6 +216,23 @@ def test_sim_steps_on_a_command(context):
     assert step.reward == pytest.approx(0.1 * (8.0 - math.hypot(0.1, 7.8)), abs=1e-12)  # progress only
 
 
+def test_a_shutdown_while_the_simulator_flushes_is_not_an_error():
+    """crowd_sim's exit waits for its readers' acknowledgements (flush); a Ctrl-C in that wait shuts the
+    context down, and the next wait raised RCLError (a traceback and exit code 1, seen in the suite): now
+    flush says it stopped (False) and the exit stays clean."""
+    from rclpy.node import Node
+
+    with ros_context() as (context, _):
+        sim = CrowdSimNode(context=context, parameter_overrides=params(episodes=1))
+        reader = Node("ack_reader", context=context)
+        reader.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, lambda m: None, T.STATE_QOS)
+        executor = executor_with(context, sim, reader)
+        spin_until(executor, lambda: sim._pub[T.ODOM].get_subscription_count() == 1, what="matching")
+        assert sim.flush(timeout_s=0.01) in (True, False)  # a live context: waits, whatever the acks
+        context.try_shutdown()
+        assert sim.flush(timeout_s=0.01) is False
+
+
 def test_lockstep_sim_steps_with_zero_velocity_after_cmd_timeout(context):
     from rclpy.node import Node
 

@@ -29,6 +29,19 @@ def _env(domain: int) -> dict:
     return env
 
 
+def _interrupt_all(*procs: subprocess.Popen) -> None:
+    """SIGINT each process still running (SIGCONT first: it may be stopped), SIGKILL after 15 s."""
+    for proc in procs:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGCONT)
+            proc.send_signal(signal.SIGINT)
+            try:
+                proc.communicate(timeout=15)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.communicate()
+
+
 @pytest.mark.parametrize("name", NODE_EXECUTABLES + ("sg-dqn-nav-demo",))
 def test_ament_index_rule_finds_every_executable(name):
     path = find_executable(name)
@@ -158,14 +171,7 @@ def test_a_killed_recorder_loses_at_most_the_episode_in_progress(tmp_path):
             recorder.kill()
             recorder.wait(timeout=15)
         finally:
-            for proc in (sim, planner, recorder):
-                if proc.poll() is None:
-                    proc.send_signal(signal.SIGINT)
-                    try:
-                        proc.communicate(timeout=15)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
-                        proc.communicate()
+            _interrupt_all(sim, planner, recorder)
     bags = find_bags(tmp_path)
     assert [custom_metadata(b)["case_id"] for b in bags][:1] == ["0"]
     first = read_bag(bags[0])
@@ -261,15 +267,7 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
                     recorder.send_signal(signal.SIGCONT)
             recorder.wait(timeout=15)
         finally:
-            for proc in (sim, planner, recorder):
-                if proc.poll() is None:
-                    proc.send_signal(signal.SIGCONT)
-                    proc.send_signal(signal.SIGINT)
-                    try:
-                        proc.wait(timeout=15)
-                    except subprocess.TimeoutExpired:
-                        proc.kill()
-                        proc.wait()
+            _interrupt_all(sim, planner, recorder)
     assert killed_inside, "no bag write was caught under way"
     bags = find_bags(tmp_path)
     assert bags and len(partial_folders()) == 1
@@ -282,3 +280,4 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
     assert groups[0][0]["bags"] == len(bags)
     assert [message for _, message in groups[0][0]["skipped_bags"]] == [
         f"{partial_folders()[0]}: unfinished bag (the recorder was killed while writing it)"]
+

@@ -23,6 +23,7 @@ from collections import deque
 from typing import Callable
 
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutObject
+from rclpy.exceptions import InvalidHandle
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
@@ -37,6 +38,7 @@ class LeanExecutor(SingleThreadedExecutor):
         super().__init__(context=context)
         self._signature: tuple | None = None   # what the cached entity lists were built from
         self._entities: list = []              # (kind, entity) in rclpy's dispatch order
+        self._pointers: list = []              # their handles' pointers (what the wait set reports)
         self._waitables: list = []             # (_WAITABLE, (waitable, node))
         self._native = True                    # False: some entity needs rclpy's path
         self._wait_set = None
@@ -66,6 +68,7 @@ class LeanExecutor(SingleThreadedExecutor):
                for c in others):
             native = False  # a waitable with entities of its own (an action server, say): rclpy's path
         self._entities, self._waitables, self._native, self._signature = entities, waitables, native, signature
+        self._pointers = [e.handle.pointer for _, e in entities]  # read once: a handle may be destroyed later
         self._wait_set = _rclpy.WaitSet(counts[0], counts[3] + 2, counts[1], 0, counts[2], events,
                                         self._context.handle)
         self._ready.clear()
@@ -78,7 +81,11 @@ class LeanExecutor(SingleThreadedExecutor):
         nodes = self.get_nodes()
         signature = self._current_signature(nodes)
         if signature != self._signature:
-            self._rebuild(nodes, signature)
+            self._signature = None
+            try:
+                self._rebuild(nodes, signature)
+            except InvalidHandle:  # an entity destroyed by another thread meanwhile: rebuild on the next spin
+                return
         if not self._native or self._pending_tasks():
             self.fallback_spins += 1
             super()._spin_once_impl(timeout_sec, wait_condition)
@@ -106,20 +113,24 @@ class LeanExecutor(SingleThreadedExecutor):
         """One wait on every cached entity; queue what is ready. :return: something to run."""
         ws = self._wait_set
         ws.clear_entities()
-        for kind, entity in self._entities:
-            handle = entity.handle
-            if kind == _SUBSCRIPTION:
-                ws.add_subscription(handle)
-            elif kind == _TIMER:
-                ws.add_timer(handle)
-            elif kind == _SERVICE:
-                ws.add_service(handle)
-            else:
-                ws.add_guard_condition(handle)
+        try:
+            for kind, entity in self._entities:
+                handle = entity.handle
+                if kind == _SUBSCRIPTION:
+                    ws.add_subscription(handle)
+                elif kind == _TIMER:
+                    ws.add_timer(handle)
+                elif kind == _SERVICE:
+                    ws.add_service(handle)
+                else:
+                    ws.add_guard_condition(handle)
+            for _, (waitable, _) in self._waitables:
+                waitable.add_to_wait_set(ws)
+        except InvalidHandle:  # destroyed by another thread since the lists were cached: rebuild them
+            self._signature = None
+            return False
         ws.add_guard_condition(self._guard.handle)
         ws.add_guard_condition(self._sigint_gc.handle)
-        for _, (waitable, _) in self._waitables:
-            waitable.add_to_wait_set(ws)
         with self._context.handle:
             ws.wait(timeout_ns)
         if self._is_shutdown:
@@ -131,7 +142,8 @@ class LeanExecutor(SingleThreadedExecutor):
                  _TIMER: set(ws.get_ready_entities("timer")),
                  _SERVICE: set(ws.get_ready_entities("service")),
                  _GUARD: set(ws.get_ready_entities("guard_condition"))}
-        self._ready.extend((kind, e) for kind, e in self._entities if e.handle.pointer in ready[kind])
+        self._ready.extend((kind, e) for (kind, e), pointer in zip(self._entities, self._pointers)
+                           if pointer in ready[kind])
         return bool(self._ready)
 
     def _run(self, kind: int, entity) -> None:
@@ -148,22 +160,32 @@ class LeanExecutor(SingleThreadedExecutor):
         if not group.beginning_execution(entity):
             return
         try:
+            if kind == _GUARD:
+                if entity.callback is not None:
+                    entity.callback()
+                return
+            try:
+                with entity.handle:  # InvalidHandle: destroyed since the wait (by a callback, say): skip it
+                    if kind == _SUBSCRIPTION:
+                        taken = entity.handle.take_message(entity.msg_type, entity.raw)
+                    elif kind == _TIMER:
+                        # rclpy's workaround for cancelled timers: only a timer that is ready is called
+                        taken = entity.handle.is_timer_ready() and (entity.handle.call_timer() or True)
+                    else:
+                        taken = entity.handle.service_take_request(entity.srv_type.Request)
+            except InvalidHandle:
+                return
             if kind == _SUBSCRIPTION:
-                taken = entity.handle.take_message(entity.msg_type, entity.raw)
                 if taken is not None:
                     if entity._callback_type is Subscription.CallbackType.MessageOnly:
                         entity.callback(taken[0])
                     else:
                         entity.callback(*taken)
             elif kind == _TIMER:
-                if entity.handle.is_timer_ready():  # rclpy's workaround for cancelled timers
-                    entity.handle.call_timer()
+                if taken:
                     entity.callback()
-            elif kind == _SERVICE:
-                request, header = entity.handle.service_take_request(entity.srv_type.Request)
-                if header is not None:
-                    entity.send_response(entity.callback(request, entity.srv_type.Response()), header)
-            elif entity.callback is not None:
-                entity.callback()
+            elif taken[1] is not None:  # a service request and its header
+                request, header = taken
+                entity.send_response(entity.callback(request, entity.srv_type.Response()), header)
         finally:
             group.ending_execution(entity)

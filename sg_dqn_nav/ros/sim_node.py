@@ -42,6 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 
@@ -342,9 +343,15 @@ class CrowdSimNode(Node):
         full wait would only delay the exit."""
         deadline = self._wall.now().nanoseconds + int(timeout_s * 1e9)
         ok = True
+        self.get_logger().debug(f"waiting up to {timeout_s} s for the readers' acknowledgements")
         for pub in self._pub.values():
             left = max(0, deadline - self._wall.now().nanoseconds)
-            ok = pub.wait_for_all_acked(Duration(nanoseconds=left)) and ok
+            try:
+                ok = pub.wait_for_all_acked(Duration(nanoseconds=left)) and ok
+            except _rclpy.RCLError:
+                if self.context.ok():
+                    raise
+                return False  # Ctrl-C/SIGTERM while flushing: the context is gone, nothing more to wait for
         return ok
 
 
