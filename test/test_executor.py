@@ -151,6 +151,16 @@ def test_coroutine_callbacks_and_qos_events_go_through_rclpy(context):
     spin_until(executor, lambda: got == ["async"], what="the coroutine callback")
     assert executor.fallback_spins > 0  # the coroutine callback made it use rclpy's path
     assert events[0].total_count >= 1
+    # Once the coroutine callback is gone, it is back on its own path, and nothing is lost on the way.
+    b.destroy_subscription(next(s for s in b.subscriptions if s.topic_name == "/co"))
+    plain = []
+    b.create_subscription(String, "co", lambda m: plain.append(m.data), 10)
+    spin_until(executor, lambda: pub.get_subscription_count() == 1, what="matching again")
+    fallbacks = executor.fallback_spins
+    for i in range(3):
+        pub.publish(String(data=str(i)))
+    spin_until(executor, lambda: plain == ["0", "1", "2"], what="three messages")
+    assert executor.fallback_spins == fallbacks
 
 
 def test_an_unknown_executor_choice_is_one_line_and_exit_2(monkeypatch, capsys):

@@ -90,6 +90,14 @@ class LeanExecutor(SingleThreadedExecutor):
             self.fallback_spins += 1
             super()._spin_once_impl(timeout_sec, wait_condition)
             return
+        if self._cb_iter is not None:  # back from rclpy's path: drop its generator and what its last wait found
+            self._cb_iter.close()      # (ready subscriptions, timers, services stay ready for our wait; guard
+            self._cb_iter = None       # conditions fire once, so the ones it marked are triggered again)
+            for node in nodes:
+                for guard in node.guards:
+                    if guard._executor_triggered:
+                        guard._executor_triggered = False
+                        guard.trigger()
         if isinstance(timeout_sec, TimeoutObject):
             timeout_sec = timeout_sec.timeout
         timeout_ns = timeout_sec_to_nsec(timeout_sec)
