@@ -189,7 +189,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     spec = SweepSpec(policies=tuple(args.policies), scenarios=tuple(args.scenarios), seeds=tuple(args.seeds),
                      episodes=args.episodes, test_cases=args.test_cases, select_val_cases=args.select_val_cases,
-                     select_top=args.select_top, overrides=tuple(sorted(_parse_overrides(args.set).items())))
+                     select_top=args.select_top, overrides=tuple(sorted(_parse_overrides(args.set).items())),
+                     seeds_per_group=args.seeds_per_group)
     try:
         run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, dashboard=args.dashboard,
                   log=lambda msg: print(msg, flush=True))
@@ -381,6 +382,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenarios", nargs="+", default=["simple", "complex"], choices=("simple", "complex"))
     p.add_argument("--seeds", nargs="+", type=_non_negative_int, default=[7, 17, 27, 37, 47, 57],
                    help="seeds of every group, trained together in one process (default: the paper's six)")
+    p.add_argument("--seeds-per-group", type=_positive_int, default=None, metavar="K",
+                   help="train a group's seeds K at a time, one process (Dask task) each, e.g. 3 to keep two "
+                        "workers busy with six seeds (default: all of them in one process)")
     p.add_argument("--episodes", type=_positive_int, default=None, help="training episodes (default 10000)")
     p.add_argument("--test-cases", type=_positive_int, default=1000, help="test cases 0..N-1 (default 1000)")
     p.add_argument("--select-val-cases", type=_positive_int, default=1000,

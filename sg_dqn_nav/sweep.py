@@ -1,7 +1,8 @@
 """``sg-dqn-nav sweep``: train and evaluate a grid of (policy, scenario) x seeds on a Dask cluster.
 
 Every (policy, scenario) group is one Dask task that trains all its seeds in one process
-(:func:`sg_dqn_nav.train.train_seeds`); when a group is trained, each seed's model is chosen with
+(:func:`sg_dqn_nav.train.train_seeds`), or, with ``seeds_per_group`` K, one task per K of its seeds (so that
+the six seeds of one group can use two workers); when a group's seeds are trained, each seed's model is chosen with
 ``select`` (validation cases only) and evaluated on test cases 0..N-1 as further tasks. ``SWEEP/manifest.json``
 records every run (config, status, wall time, result paths, metrics). Rerunning the same command skips the
 finished work and resumes interrupted training exactly (each seed's ``train_state.pt``).
@@ -39,6 +40,10 @@ class SweepSpec:
     select_top: int = 8
     overrides: tuple[tuple[str, Any], ...] = ()
     """TrainConfig overrides (``--set``)."""
+    seeds_per_group: int | None = None
+    """Seeds trained together in one process (one Dask task); None: all of ``seeds``. Six seeds as two tasks of 3
+    keep two workers busy where one task of 6 uses one (a task of 3 seeds takes about 1.7x one seed's time,
+    interpolated from the S = 2 and S = 4 rows of docs/results.md, against 2.65x for 6)."""
 
     def __post_init__(self) -> None:
         for p in self.policies:
@@ -50,6 +55,13 @@ class SweepSpec:
             raise ValueError(f"seeds must be distinct, got {list(self.seeds)}")
         if min(self.test_cases, self.select_val_cases, self.select_top) < 1 or (self.episodes or 1) < 1:
             raise ValueError("episodes, test cases, validation cases and top must be >= 1")
+        if self.seeds_per_group is not None and self.seeds_per_group < 1:
+            raise ValueError(f"seeds_per_group must be >= 1, got {self.seeds_per_group}")
+
+    def seed_chunks(self) -> list[tuple[int, ...]]:
+        """The seeds of every group, cut into the tuples trained together (in ``seeds`` order)."""
+        k = self.seeds_per_group or len(self.seeds)
+        return [self.seeds[i:i + k] for i in range(0, len(self.seeds), k)]
 
     def train_config(self, policy: str, scenario: str):
         from .train import TrainConfig
@@ -67,15 +79,21 @@ def group_dir(out: Path, policy: str, scenario: str) -> Path:
 
 
 # ------------------------------------------------------------------------------------------ tasks
-def train_group_task(out: str, policy: str, scenario: str, seeds: list[int], cfg_dict: dict) -> dict:
-    """Train one group (all its seeds in this process); skip it if it finished with the same config."""
+def done_marker_name(seeds: list[int], all_seeds: list[int]) -> str:
+    """The file that says these seeds of a group are trained (``train_done.json`` for the whole group)."""
+    return "train_done.json" if list(seeds) == list(all_seeds) else f"train_done_seeds_{'_'.join(map(str, seeds))}.json"
+
+
+def train_group_task(out: str, policy: str, scenario: str, seeds: list[int], cfg_dict: dict,
+                     marker: str = "train_done.json") -> dict:
+    """Train these seeds of one group in this process; skip them if they finished with the same config."""
     import torch
 
     from .train import TrainConfig, train_seeds
 
     torch.set_num_threads(1)
     folder = group_dir(Path(out), policy, scenario)
-    done_marker = folder / "train_done.json"
+    done_marker = folder / marker
     want = {"train_config": cfg_dict, "seeds": seeds}
     if done_marker.exists() and json.loads(done_marker.read_text()).get("spec") == want:
         return {"skipped": True, **json.loads(done_marker.read_text())}
@@ -175,25 +193,28 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
         futures = {}
         for policy, scenario in groups:
             cfg = spec.train_config(policy, scenario)
-            trained = client.submit(train_group_task, str(out), policy, scenario, list(spec.seeds), cfg.to_dict(),
-                                    key=f"train-{policy}-{scenario}-{out.name}", pure=False)
-            futures[trained] = ("train", policy, scenario, None)
-            for seed in spec.seeds:
-                ev = client.submit(evaluate_seed_task, trained, str(out), policy, scenario, seed, spec.test_cases,
-                                   spec.select_val_cases, spec.select_top,
-                                   key=f"eval-{policy}-{scenario}-{seed}-{out.name}", pure=False)
-                futures[ev] = ("eval", policy, scenario, seed)
+            for chunk in spec.seed_chunks():
+                seeds = list(chunk)
+                trained = client.submit(train_group_task, str(out), policy, scenario, seeds, cfg.to_dict(),
+                                        done_marker_name(seeds, list(spec.seeds)),
+                                        key=f"train-{policy}-{scenario}-{'-'.join(map(str, seeds))}-{out.name}",
+                                        pure=False)
+                futures[trained] = ("train", policy, scenario, seeds)
+                for seed in seeds:
+                    ev = client.submit(evaluate_seed_task, trained, str(out), policy, scenario, seed, spec.test_cases,
+                                       spec.select_val_cases, spec.select_top,
+                                       key=f"eval-{policy}-{scenario}-{seed}-{out.name}", pure=False)
+                    futures[ev] = ("eval", policy, scenario, seed)
         for future in as_completed(list(futures)):
             kind, policy, scenario, seed = futures[future]
             result = future.result()  # a task's exception is raised here, naming its run
             skipped = " (already done)" if result.get("skipped") else ""
             if kind == "train":
-                for s in spec.seeds:
+                for s in seed:  # the seeds trained together
                     run = manifest["runs"][f"{policy}/{scenario}/{s}"]
                     run["status"] = "trained"
                     run["train_wall_time_s"] = result.get("wall_time_s")
-                log(f"trained {policy}/{scenario} seeds {list(spec.seeds)}: "
-                    f"{result.get('wall_time_s', 0):.1f} s{skipped}")
+                log(f"trained {policy}/{scenario} seeds {seed}: {result.get('wall_time_s', 0):.1f} s{skipped}")
             else:
                 run = manifest["runs"][f"{policy}/{scenario}/{seed}"]
                 run.update(status="done", eval_wall_time_s=result["wall_time_s"], model=result["model"],

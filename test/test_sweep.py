@@ -60,6 +60,28 @@ def test_rerunning_the_sweep_does_no_training(tiny_sweep):
     assert {p: p.stat().st_mtime for p in out.rglob("train_state.pt")} == states  # nothing retrained
 
 
+def test_seeds_per_group_trains_each_chunk_as_its_own_task_and_resumes(tmp_path):
+    out = tmp_path / "s"
+    args = ("sweep", "--policies", "sg_dqn", "--scenarios", "simple", "--seeds", "7", "17", "--seeds-per-group", "1",
+            "--episodes", "2", "--test-cases", "2", "--select-val-cases", "2", "--select-top", "1", "--workers", "2",
+            "--out", str(out), *TINY)
+    first = _cli(*args)
+    assert first.returncode == 0, first.stderr[-3000:]
+    trained = sorted(line.split(":")[0] for line in first.stdout.splitlines() if line.startswith("trained "))
+    assert trained == ["trained sg_dqn/simple seeds [17]", "trained sg_dqn/simple seeds [7]"]
+    group = out / "sg_dqn_simple"
+    assert sorted(p.name for p in group.glob("train_done*.json")) == ["train_done_seeds_17.json",
+                                                                      "train_done_seeds_7.json"]
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert manifest["spec"]["seeds_per_group"] == 1
+    assert all(run["status"] == "done" and run["test_metrics"]["cases"] == 2 for run in manifest["runs"].values())
+    states = {p: p.stat().st_mtime for p in out.rglob("train_state.pt")}
+    again = _cli(*args)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert again.stdout.count("(already done)") == 4  # two trainings, two evaluations
+    assert {p: p.stat().st_mtime for p in out.rglob("train_state.pt")} == states
+
+
 def test_table_from_the_sweep(tiny_sweep):
     out, _ = tiny_sweep
     proc = _cli("table", "--sweep", str(out))
