@@ -204,14 +204,14 @@ def main() -> int:
     parser.add_argument("--lockstep-only", action="store_true", help="skip the planner latency")
     parser.add_argument("--model", default=None, help="SG-DQN checkpoint (default: shipped, else untrained)")
     args = parser.parse_args()
+    if args.episodes < 2:
+        parser.error("--episodes must be >= 2 (lockstep is timed from the first episode report to the last)")
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # run the finally blocks: stop the child processes
     print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
           f"load average {os.getloadavg()[0]:.2f}")
     states = [] if args.lockstep_only else episode_states(args.states)
     with tempfile.TemporaryDirectory() as tmp:
         model = args.model
-        if args.lockstep_only:
-            states = []
         if model is None:
             try:
                 from sg_dqn_nav.sgdqn import shipped_model

@@ -315,7 +315,7 @@ class CrowdSimNode(Node):
     def _publish_state(self) -> None:
         """Clock, odometry, crowd and markers of the current state, all stamped with the sim time."""
         obs, t = self._obs, self.now_ns
-        # Serialized here (msg_adapters.cdr: the bytes rclpy would send, a tenth of the Python work per step)
+        # Written as CDR here (msg_adapters.cdr): what rclpy would build and serialize, in an eighth of the time
         self._state_cache = [clock_cdr(t), odometry_cdr(obs.robot, t, self.p.odom_frame_id, self.p.base_frame_id),
                              pointcloud_cdr(obs.humans, t, self.p.frame_id)]
         for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS), self._state_cache):
