@@ -1,4 +1,5 @@
-"""The simulator's state messages serialized straight to CDR bytes (``Publisher.publish`` takes bytes).
+"""The state messages as CDR bytes: the simulator writes them (``Publisher.publish`` takes bytes), the
+planner reads them from raw subscriptions.
 
 Why: in lockstep the simulator publishes a Clock, an Odometry and a PointCloud2 per step; building them as
 rclpy messages and letting rclpy convert and serialize them costs ~110 us a step in Python (docs/results.md),
@@ -6,6 +7,12 @@ about a sixth of the simulator's share of the critical path. These writers produ
 ``rclpy.serialization.serialize_message`` of the message that :func:`~msg_adapters.robot_to_odometry`,
 :func:`~msg_adapters.humans_to_pointcloud` and ``Clock(clock=ns_to_time(t))`` build (test_msg_adapters.py
 compares them byte for byte), after the same checks.
+
+The readers (:func:`odometry_from_cdr`, :func:`pointcloud_from_cdr`) turn any publisher's serialized
+Odometry / PointCloud2 (either byte order) into objects with the message's fields, which the adapters read
+as they read rclpy messages; a message that does not parse is a ValueError that says where, never another
+exception (test_msg_adapters.py cuts and corrupts messages at every byte). rclpy's deserialization of the
+two messages cost ~40 us each in the planner; these take 4 and 11.
 
 Layout: XCDR1 little endian as Fast DDS writes it (encapsulation header ``00 01 00 00``; primitives aligned to
 their size, counted from the byte after the header; strings as uint32 length with the terminating NUL).
@@ -15,6 +22,7 @@ from __future__ import annotations
 import functools
 import math
 import struct
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -110,3 +118,92 @@ def pointcloud_cdr(humans, stamp_ns: int, frame_id: str = "map") -> bytes:
     pad2 = -(offset + 1) % 4
     return b"".join((_HEADER, header, b"\x00" * pad, struct.pack("<II", 1, n), fields, b"\x00" * (1 + pad2),
                      struct.pack("<III", 24, 24 * n, len(data)), data, b"\x01"))
+
+
+# ----------------------------------------------------------------------------------------------- readers
+class _Reader:
+    """Bounds-checked reads of a CDR buffer (offsets count from the byte after the encapsulation header)."""
+
+    def __init__(self, raw, what: str) -> None:
+        self.raw, self.what = memoryview(raw), what
+        if len(self.raw) < 4 or self.raw[0] != 0 or self.raw[1] not in (0, 1):
+            raise ValueError(f"{what}: not a CDR message (encapsulation header {bytes(self.raw[:4])!r})")
+        self.endian = "<" if self.raw[1] == 1 else ">"
+        self.offset = 0
+
+    def read(self, fmt: str, align: int) -> tuple:
+        self.offset += -self.offset % align
+        size = struct.calcsize("<" + fmt)
+        start = 4 + self.offset
+        if start + size > len(self.raw):
+            raise ValueError(f"{self.what}: message cut short ({len(self.raw)} bytes, a field needs byte "
+                             f"{start + size})")
+        self.offset += size
+        return struct.unpack_from(self.endian + fmt, self.raw, start)
+
+    def string(self) -> str:
+        (n,) = self.read("I", 4)
+        start = 4 + self.offset
+        if n == 0 or start + n > len(self.raw) or self.raw[start + n - 1] != 0:
+            raise ValueError(f"{self.what}: a string of {n} bytes at byte {start} does not fit the message")
+        self.offset += n
+        try:
+            return bytes(self.raw[start:start + n - 1]).decode()
+        except UnicodeDecodeError:
+            raise ValueError(f"{self.what}: a string at byte {start} is not UTF-8") from None
+
+    def octets(self) -> bytes:
+        (n,) = self.read("I", 4)
+        start = 4 + self.offset
+        if start + n > len(self.raw):
+            raise ValueError(f"{self.what}: {n} data bytes at byte {start} do not fit the message")
+        self.offset += n
+        return bytes(self.raw[start:start + n])
+
+
+def _header(r: _Reader) -> SimpleNamespace:
+    sec, nanosec = r.read("iI", 4)
+    return SimpleNamespace(stamp=SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=r.string())
+
+
+def _xyz(values) -> SimpleNamespace:
+    return SimpleNamespace(x=values[0], y=values[1], z=values[2])
+
+
+def odometry_from_cdr(raw) -> SimpleNamespace:
+    """A serialized nav_msgs/Odometry -> an object with its fields (header, child_frame_id, pose, twist; the
+    covariances are skipped), for :func:`~msg_adapters.odometry_to_robot`. ValueError if it is not one."""
+    r = _Reader(raw, "nav_msgs/Odometry")
+    header, child = _header(r), r.string()
+    pose = r.read("7d", 8)
+    r.read("36d", 8)
+    twist = r.read("6d", 8)
+    r.read("36d", 8)
+    return SimpleNamespace(
+        header=header, child_frame_id=child,
+        pose=SimpleNamespace(pose=SimpleNamespace(position=_xyz(pose[:3]), orientation=SimpleNamespace(
+            x=pose[3], y=pose[4], z=pose[5], w=pose[6]))),
+        twist=SimpleNamespace(twist=SimpleNamespace(linear=_xyz(twist[:3]), angular=_xyz(twist[3:]))))
+
+
+def pointcloud_from_cdr(raw) -> SimpleNamespace:
+    """A serialized sensor_msgs/PointCloud2 -> an object with its fields, for
+    :func:`~msg_adapters.pointcloud_to_humans`. ValueError if it is not one."""
+    r = _Reader(raw, "sensor_msgs/PointCloud2")
+    header = _header(r)
+    height, width, n_fields = r.read("III", 4)
+    if n_fields * 13 > len(r.raw):  # each field takes at least 13 bytes
+        raise ValueError(f"sensor_msgs/PointCloud2: {n_fields} fields do not fit a message of {len(r.raw)} bytes")
+    fields = []
+    for _ in range(n_fields):
+        name = r.string()
+        (offset,) = r.read("I", 4)
+        (datatype,) = r.read("B", 1)
+        (count,) = r.read("I", 4)
+        fields.append(SimpleNamespace(name=name, offset=offset, datatype=datatype, count=count))
+    (is_bigendian,) = r.read("B", 1)
+    point_step, row_step = r.read("II", 4)
+    data = r.octets()
+    (is_dense,) = r.read("B", 1)
+    return SimpleNamespace(header=header, height=height, width=width, fields=fields, is_bigendian=bool(is_bigendian),
+                           point_step=point_step, row_step=row_step, data=data, is_dense=bool(is_dense))

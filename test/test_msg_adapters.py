@@ -250,3 +250,81 @@ def test_state_cdr_writers_refuse_what_the_builders_refuse():
     for bad in (-1, 2**31 * 10**9):
         with pytest.raises(ValueError, match="time"):
             clock_cdr(bad)
+
+
+def _odometry_be(robot_like, stamp_ns, frame_id, child_frame_id) -> bytes:
+    """A big-endian CDR Odometry written by hand (rclpy writes little-endian only)."""
+    import struct
+
+    px, py, yaw, vx, vy = robot_like
+    out = bytearray(b"\x00\x00\x00\x00") + struct.pack(">iI", stamp_ns // 10**9, stamp_ns % 10**9)
+    for text in (frame_id, child_frame_id):
+        out += b"\x00" * (-(len(out) - 4) % 4)
+        data = text.encode() + b"\x00"
+        out += struct.pack(">I", len(data)) + data
+    out += b"\x00" * (-(len(out) - 4) % 8)
+    out += struct.pack(">7d", px, py, 0.0, 0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2)) + bytes(36 * 8)
+    out += struct.pack(">6d", vx, vy, 0.0, 0.0, 0.0, 0.0) + bytes(36 * 8)
+    return bytes(out)
+
+
+def test_state_cdr_readers_read_what_rclpy_reads():
+    """The planner's raw subscriptions: for any publisher's Odometry / PointCloud2 (here rclpy's, with
+    covariances and frames of every length, and a big-endian one) the readers give the adapters exactly what
+    rclpy's deserialization gives them."""
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import PointCloud2
+
+    from msg_adapters.cdr import odometry_from_cdr, pointcloud_from_cdr
+
+    rng = np.random.default_rng(5)
+    for n in range(12):
+        frame = "map" if n % 2 else "odom"
+        odom = robot_to_odometry(rng.normal(size=9), int(rng.integers(0, 10**15)), frame, "b" * n)
+        odom.pose.covariance = rng.normal(size=36)
+        odom.twist.twist.angular.z = float(rng.normal())
+        raw = serialize_message(odom)
+        ours, theirs = odometry_from_cdr(raw), deserialize_message(raw, Odometry)
+        np.testing.assert_array_equal(odometry_to_robot(ours, (1.0, 2.0), 0.3, 1.0),
+                                      odometry_to_robot(theirs, (1.0, 2.0), 0.3, 1.0))
+        assert (time_to_ns(ours.header.stamp), ours.header.frame_id, ours.child_frame_id) == (
+            time_to_ns(theirs.header.stamp), theirs.header.frame_id, theirs.child_frame_id)
+        assert ours.twist.twist.angular.z == theirs.twist.twist.angular.z
+        cloud = humans_to_pointcloud(rng.normal(size=(n, 5)), 7 + n, frame, ids=np.arange(n) * 3)
+        raw = serialize_message(cloud)
+        ours, theirs = pointcloud_from_cdr(raw), deserialize_message(raw, PointCloud2)
+        for a, b in zip(pointcloud_to_humans(ours), pointcloud_to_humans(theirs)):
+            np.testing.assert_array_equal(a, b)
+        assert time_to_ns(ours.header.stamp) == 7 + n and ours.is_dense == theirs.is_dense
+    # Float64 fields and big-endian data inside the cloud, as test_point_cloud_reader_accepts... builds them:
+    cloud = humans_to_pointcloud(h64 := rng.normal(size=(3, 5)), 1)
+    cloud.fields = [PointField(name=f, offset=8 * i, datatype=PointField.FLOAT64, count=1)
+                    for i, f in enumerate(("x", "y", "vx", "vy", "radius"))]
+    cloud.point_step, cloud.row_step, cloud.is_bigendian = 40, 120, True
+    cloud.data = h64.astype(">f8").tobytes()
+    np.testing.assert_array_equal(pointcloud_to_humans(pointcloud_from_cdr(serialize_message(cloud)))[0], h64)
+    # A big-endian message:
+    be = odometry_from_cdr(_odometry_be((1.5, -2.0, 0.7, 0.3, -0.1), 3 * 10**9 + 5, "odom", "base_link"))
+    robot = odometry_to_robot(be, (0.0, 4.0), 0.3, 1.0)
+    np.testing.assert_allclose(robot[[0, 1, 8]], [1.5, -2.0, 0.7], atol=1e-12)
+    assert time_to_ns(be.header.stamp) == 3 * 10**9 + 5 and be.child_frame_id == "base_link"
+
+
+def test_state_cdr_readers_refuse_cut_and_corrupt_messages_with_a_value_error():
+    from msg_adapters.cdr import odometry_from_cdr, pointcloud_from_cdr
+
+    rng = np.random.default_rng(6)
+    messages = [(odometry_from_cdr, serialize_message(robot_to_odometry(rng.normal(size=9), 5))),
+                (pointcloud_from_cdr, serialize_message(humans_to_pointcloud(rng.normal(size=(4, 5)), 5)))]
+    for read, raw in messages:
+        for cut in range(len(raw)):
+            with pytest.raises(ValueError):
+                read(raw[:cut])
+        for _ in range(300):  # a few random bytes changed: a ValueError or a message, nothing else
+            bad = bytearray(raw)
+            for i in rng.integers(0, len(raw), size=3):
+                bad[i] = int(rng.integers(0, 256))
+            try:
+                read(bytes(bad))
+            except ValueError:
+                pass

@@ -164,6 +164,30 @@ def test_planner_survives_a_bad_crowd_message(context):
     assert (twist.linear.x, twist.linear.y) == (0.0, 0.0)
 
 
+def test_planner_stops_on_a_state_message_that_does_not_parse(context):
+    """The planner reads /odom and /humans raw (msg_adapters.cdr); bytes that are no Odometry (a cut message)
+    are refused with a warning: outside lockstep the robot stops at once, and the planner keeps answering
+    good states afterwards."""
+    from msg_adapters import humans_to_pointcloud, robot_to_odometry
+    from rclpy.serialization import serialize_message
+
+    # state_timeout 60 s: the zero below comes from the refusal, not from the watchdog
+    planner, probe = _planner(context, lockstep=False, state_timeout=60.0), StateProbe(context=context)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    moving = probe.next_command(lambda t: t.linear.x != 0.0)
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)
+    spin_future(executor, moving, what="a moving command")
+    stopped = probe.next_command(lambda t: (t.linear.x, t.linear.y) == (0.0, 0.0))
+    probe.odom_pub.publish(serialize_message(robot_to_odometry(ROBOT, 500_000_000))[:40])  # cut short
+    spin_future(executor, stopped, what="the zero command")
+    again = probe.next_command(lambda t: t.linear.x != 0.0)
+    probe.odom_pub.publish(robot_to_odometry(ROBOT, 750_000_000))
+    probe.humans_pub.publish(humans_to_pointcloud(HUMANS, 750_000_000))
+    spin_future(executor, again, what="a command for the next good state")
+
+
 def test_planner_stops_at_the_goal(context):
     planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
     executor = executor_with(context, planner, probe)

@@ -56,6 +56,7 @@ from crowd_sim_node.config import SCENARIOS, SimConfig
 from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans, pose_stamped_to_goal,
                           status_to_diagnostic_array, time_to_ns, velocity_to_twist)
 from msg_adapters import topics as T
+from msg_adapters.cdr import odometry_from_cdr, pointcloud_from_cdr
 
 from ..names import POLICY_NAMES
 from ..policies import make_policy
@@ -177,8 +178,9 @@ class PlannerNode(Node):
         self._info_pub = self.create_publisher(T.TOPICS[T.PLANNER_INFO].msg_type, T.PLANNER_INFO, T.LATCHED_QOS)
         self._attention_pub = self.create_publisher(T.TOPICS[T.PLANNER_MARKERS].msg_type, T.PLANNER_MARKERS,
                                                     T.MARKER_QOS)
-        self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom, T.STATE_QOS)
-        self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans, T.STATE_QOS)
+        # Raw, read by msg_adapters.cdr: the same fields as rclpy's messages in a tenth of the time (lockstep 1.09x)
+        self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom_raw, T.STATE_QOS, raw=True)
+        self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw, T.STATE_QOS, raw=True)
         self.create_subscription(T.TOPICS[T.GOAL].msg_type, T.GOAL, self._on_goal, T.LATCHED_QOS)
 
         self._odom = self._humans = None          # latest messages
@@ -201,6 +203,30 @@ class PlannerNode(Node):
                                    f"{self.resolve_topic_name(T.ODOM)} + {self.resolve_topic_name(T.HUMANS)}")
 
     # --------------------------------------------------------------- inputs
+    def _on_odom_raw(self, raw: bytes) -> None:
+        try:
+            msg = odometry_from_cdr(raw)
+        except ValueError as exc:  # the reader's only error: a message that does not parse
+            self._refuse(T.ODOM, exc)
+            return
+        self._on_odom(msg)
+
+    def _on_humans_raw(self, raw: bytes) -> None:
+        try:
+            msg = pointcloud_from_cdr(raw)
+        except ValueError as exc:
+            self._refuse(T.HUMANS, exc)
+            return
+        self._on_humans(msg)
+
+    def _refuse(self, topic: str, exc: ValueError) -> None:
+        """An unreadable state message: not obeyed (outside lockstep the robot stops), one warning per 5 s."""
+        self.get_logger().warn(f"ignoring {topic}: {exc}" + ("" if self.p.lockstep else "; zero velocity"),
+                               throttle_duration_sec=5.0)
+        if not self.p.lockstep and self._answered_ns >= 0:
+            self._last_cmd = Twist()
+            self._cmd_pub.publish(self._last_cmd)
+
     def _on_odom(self, msg) -> None:
         ns = time_to_ns(msg.header.stamp)
         if self._is_stale(T.ODOM, ns, self._odom_ns, self._answered_odom_ns):
