@@ -3,10 +3,11 @@ planner reads them from raw subscriptions.
 
 Why: in lockstep the simulator publishes a Clock, an Odometry and a PointCloud2 per step; building them as
 rclpy messages and letting rclpy convert and serialize them costs ~110 us a step in Python (docs/results.md),
-about a sixth of the simulator's share of the critical path. These writers produce the same bytes as
-``rclpy.serialization.serialize_message`` of the message that :func:`~msg_adapters.robot_to_odometry`,
-:func:`~msg_adapters.humans_to_pointcloud` and ``Clock(clock=ns_to_time(t))`` build (test_msg_adapters.py
-compares them byte for byte), after the same checks.
+about a sixth of the simulator's share of the critical path. These writers produce what
+``rclpy.serialization.serialize_message`` makes of the messages that :func:`~msg_adapters.robot_to_odometry`,
+:func:`~msg_adapters.humans_to_pointcloud` and ``Clock(clock=ns_to_time(t))`` build, after the same checks:
+the same length and the same message for every reader (test_msg_adapters.py decodes them with rclpy); only
+the alignment padding differs (zero here, uninitialised in Fast DDS's).
 
 The readers (:func:`odometry_from_cdr`, :func:`pointcloud_from_cdr`) turn any publisher's serialized
 Odometry / PointCloud2 (either byte order) into objects with the message's fields, which the adapters read
