@@ -21,14 +21,11 @@ their size, counted from the byte after the header; strings as uint32 length wit
 from __future__ import annotations
 
 import functools
-import math
 import struct
 from types import SimpleNamespace
 
-import numpy as np
-
-from .humans import HUMAN_FIELDS
-from .robot import _finite, _rotate, yaw_to_quaternion
+from .humans import _POINT_DTYPE, crowd_array
+from .robot import odometry_values
 from .stamps import split_ns
 
 _HEADER = b"\x00\x01\x00\x00"
@@ -62,31 +59,24 @@ _ZERO_COVARIANCE = bytes(36 * 8)
 
 def odometry_cdr(robot, stamp_ns: int, frame_id: str = "odom", child_frame_id: str = "base_link") -> bytes:
     """nav_msgs/Odometry of robot state (9,), as :func:`~msg_adapters.robot_to_odometry` builds it."""
-    r = np.asarray(robot, dtype=np.float64)
-    if r.shape != (9,):
-        raise ValueError(f"robot state must have shape (9,) [px, py, vx, vy, radius, gx, gy, v_pref, theta], "
-                         f"got {r.shape}")
-    values = r.tolist()
-    _finite(values, "robot state")
+    (px, py), quaternion, (vx, vy) = odometry_values(robot)
     header, offset = _stamped_header(stamp_ns, frame_id)
     child, offset = _string(child_frame_id, offset)
     pad = -offset % 8
-    qx, qy, qz, qw = yaw_to_quaternion(values[8])
-    vx, vy = _rotate(values[2], values[3], -values[8])
-    pose = struct.pack("<7d", values[0], values[1], 0.0, qx, qy, qz, qw)
+    pose = struct.pack("<7d", px, py, 0.0, *quaternion)
     twist = struct.pack("<6d", vx, vy, 0.0, 0.0, 0.0, 0.0)
     return b"".join((_HEADER, header, child, b"\x00" * pad, pose, _ZERO_COVARIANCE, twist, _ZERO_COVARIANCE))
 
 
 @functools.lru_cache(maxsize=8)
 def _fields_cdr(offset: int) -> tuple[bytes, int]:
-    """The fields sequence (x, y, vx, vy, radius: FLOAT32; id: UINT32; count 1) starting at ``offset``."""
-    out = [struct.pack("<I", len(HUMAN_FIELDS) + 1)]
+    """The fields sequence of _POINT_DTYPE (x, y, vx, vy, radius: FLOAT32; id: UINT32; count 1) at ``offset``."""
+    out = [struct.pack("<I", len(_POINT_DTYPE.names))]
     offset += 4
-    for i, name in enumerate((*HUMAN_FIELDS, "id")):
+    for name in _POINT_DTYPE.names:  # the layout humans_to_pointcloud writes
         text, offset = _string(name, offset)
         pad = -offset % 4  # offset (uint32) after the name
-        out += [text, b"\x00" * pad, struct.pack("<I", 4 * i)]
+        out += [text, b"\x00" * pad, struct.pack("<I", _POINT_DTYPE.fields[name][1])]
         offset += pad + 4
         out.append(struct.pack("<B", _UINT32 if name == "id" else _FLOAT32))
         offset += 1
@@ -99,16 +89,9 @@ def _fields_cdr(offset: int) -> tuple[bytes, int]:
 def pointcloud_cdr(humans, stamp_ns: int, frame_id: str = "map") -> bytes:
     """sensor_msgs/PointCloud2 of humans (N, 5), as :func:`~msg_adapters.humans_to_pointcloud` builds it
     (ids 0..N-1)."""
-    h = np.asarray(humans, dtype=np.float64)
-    if h.size == 0:
-        h = h.reshape(0, 5)
-    if h.ndim != 2 or h.shape[1] != 5:
-        raise ValueError(f"humans must have shape (N, 5) [px, py, vx, vy, radius], got {h.shape}")
-    rows = h.tolist()
-    if not all(math.isfinite(v) for row in rows for v in row):
-        raise ValueError("human states contain NaN or inf")
+    rows = crowd_array(humans).tolist()
     n = len(rows)
-    try:  # float32 fields, uint32 id: one point of 24 bytes per human
+    try:  # float32 fields, uint32 id: one point of _POINT_DTYPE per human
         data = struct.pack("<" + "5fI" * n, *[v for i, row in enumerate(rows) for v in (*row, i)])
     except OverflowError:
         raise ValueError("a human state does not fit float32") from None
@@ -118,7 +101,7 @@ def pointcloud_cdr(humans, stamp_ns: int, frame_id: str = "map") -> bytes:
     # is_bigendian (bool), then point_step / row_step (uint32, aligned), data (uint32 length + bytes), is_dense
     pad2 = -(offset + 1) % 4
     return b"".join((_HEADER, header, b"\x00" * pad, struct.pack("<II", 1, n), fields, b"\x00" * (1 + pad2),
-                     struct.pack("<III", 24, 24 * n, len(data)), data, b"\x01"))
+                     struct.pack("<III", _POINT_DTYPE.itemsize, len(data), len(data)), data, b"\x01"))
 
 
 # ----------------------------------------------------------------------------------------------- readers

@@ -35,11 +35,9 @@ _POINT_DTYPE = np.dtype({"names": list(HUMAN_FIELDS) + ["id"], "formats": ["<f4"
                          "offsets": [0, 4, 8, 12, 16, 20], "itemsize": 24})
 
 
-def humans_to_pointcloud(humans, stamp_ns: int, frame_id: str = "map", ids=None) -> PointCloud2:
-    """Humans (N, 5) [px, py, vx, vy, radius] -> PointCloud2 (float32 fields, uint32 ids).
-
-    :param ids: (N,) non-negative integer ids; default 0..N-1 (the simulator's human index).
-    """
+def crowd_array(humans) -> np.ndarray:
+    """Humans as a finite float64 (N, 5) array [px, py, vx, vy, radius]; ValueError otherwise (the checks of
+    every crowd writer: this module's and msg_adapters.cdr's)."""
     h = np.asarray(humans, dtype=np.float64)
     if h.size == 0:
         h = h.reshape(0, 5)
@@ -47,6 +45,15 @@ def humans_to_pointcloud(humans, stamp_ns: int, frame_id: str = "map", ids=None)
         raise ValueError(f"humans must have shape (N, 5) [px, py, vx, vy, radius], got {h.shape}")
     if not np.isfinite(h).all():
         raise ValueError("human states contain NaN or inf")
+    return h
+
+
+def humans_to_pointcloud(humans, stamp_ns: int, frame_id: str = "map", ids=None) -> PointCloud2:
+    """Humans (N, 5) [px, py, vx, vy, radius] -> PointCloud2 (float32 fields, uint32 ids).
+
+    :param ids: (N,) non-negative integer ids; default 0..N-1 (the simulator's human index).
+    """
+    h = crowd_array(humans)
     n = h.shape[0]
     ids = np.arange(n) if ids is None else np.asarray(ids)
     if ids.shape != (n,) or (n and (ids.min() < 0 or ids.max() >= 2**32)):

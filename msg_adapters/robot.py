@@ -79,22 +79,31 @@ def twist_to_velocity(twist, yaw: float) -> np.ndarray:
     return np.array(_rotate(bx, by, yaw), dtype=np.float64)
 
 
-def robot_to_odometry(robot, stamp_ns: int, frame_id: str = "odom",
-                      child_frame_id: str = "base_link") -> Odometry:
-    """Robot state (9,) -> Odometry (pose in ``frame_id``, twist in the body frame ``child_frame_id``)."""
+def odometry_values(robot) -> tuple[tuple[float, float], tuple[float, float, float, float], tuple[float, float]]:
+    """Robot state (9,) -> what its Odometry holds: position (x, y), orientation quaternion (x, y, z, w) and the
+    body-frame linear velocity (x, y); ValueError for a bad state (every odometry writer: this module's and
+    msg_adapters.cdr's)."""
     r = np.asarray(robot, dtype=np.float64)
     if r.shape != (9,):
         raise ValueError(f"robot state must have shape (9,) [px, py, vx, vy, radius, gx, gy, v_pref, theta], "
                          f"got {r.shape}")
-    _finite(r.tolist(), "robot state")
+    values = r.tolist()
+    _finite(values, "robot state")
+    return (values[0], values[1]), yaw_to_quaternion(values[8]), _rotate(values[2], values[3], -values[8])
+
+
+def robot_to_odometry(robot, stamp_ns: int, frame_id: str = "odom",
+                      child_frame_id: str = "base_link") -> Odometry:
+    """Robot state (9,) -> Odometry (pose in ``frame_id``, twist in the body frame ``child_frame_id``)."""
+    (px, py), quaternion, (vx, vy) = odometry_values(robot)
     msg = Odometry()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.header.frame_id = frame_id
     msg.child_frame_id = child_frame_id
-    msg.pose.pose.position.x, msg.pose.pose.position.y = float(r[0]), float(r[1])
+    msg.pose.pose.position.x, msg.pose.pose.position.y = px, py
     o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = yaw_to_quaternion(float(r[8]))
-    msg.twist.twist.linear.x, msg.twist.twist.linear.y = _rotate(float(r[2]), float(r[3]), -float(r[8]))
+    o.x, o.y, o.z, o.w = quaternion
+    msg.twist.twist.linear.x, msg.twist.twist.linear.y = vx, vy
     return msg
 
 
