@@ -121,8 +121,8 @@ def cpu_seconds(pid: int) -> float:
 def lockstep_speed_processes(episodes: int, marker_period: float | None = None, recorder: bool = True) -> dict:
     """Sim seconds per wall second of lockstep ORCA episodes in three processes (sim, planner and, unless
     ``recorder`` is false, recorder), and each process's CPU ms per step. Timed from the first episode report to
-    the last, so start-up (imports, discovery) is left out. The probe here listens to the episode reports
-    only: it adds no work per step."""
+    the last, so start-up (imports, discovery) is left out. While timed, the probe here listens to the episode
+    reports only: it adds no work per step."""
     from rclpy.node import Node
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -143,13 +143,16 @@ def lockstep_speed_processes(episodes: int, marker_period: float | None = None, 
 
         def on_report(msg) -> None:
             reports.append((time.perf_counter(), from_diagnostic_array(msg, EpisodeReport)))
+            if len(reports) == 1:
+                listener.destroy_node()  # its readers were for the start only: no extra reader while timed
             if len(reports) in (1, episodes):
                 cpu.append({name: cpu_seconds(proc.pid) for name, proc in procs.items()})
 
         probe.create_subscription(T.TOPICS[T.EPISODE].msg_type, T.EPISODE, on_report, T.REPORT_QOS)
         # The simulator waits for these two readers too, so it starts only once this process is discovered (else
-        # the first reports can reach the probe late, in a burst). Their node is never spun: DDS keeps the
-        # latest state in a best-effort depth-1 queue and nothing here takes it (no work per step).
+        # the first reports can reach the probe late, in a burst). Their node is never spun (DDS keeps the
+        # latest state in a best-effort depth-1 queue and nothing here takes it) and is destroyed at the first
+        # report: each reader costs the simulator a delivery per publish, which the demo does not have.
         listener = Node("speed_probe_listener", context=context)
         unread = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         for name in (T.ODOM, T.HUMANS):

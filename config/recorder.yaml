@@ -16,3 +16,6 @@ recorder:
       - planner/info
     split_grace: 2.0            # wall seconds after an episode report before its bag is written even if some of its
                                 # messages are still missing
+    fast_bag_yaml: true         # write the bags' metadata.yaml and QoS strings with sg_dqn_nav.ros.bag_yaml (the
+                                # same documents, about 5x faster a bag than rosbags' ruamel.yaml); false = rosbags'
+                                # own ruamel.yaml

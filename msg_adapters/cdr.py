@@ -25,6 +25,7 @@ import struct
 from types import SimpleNamespace
 
 from .humans import _POINT_DTYPE, crowd_array
+from .reports import EpisodeReport, StepReport, report_status
 from .robot import odometry_values
 from .stamps import split_ns
 
@@ -102,6 +103,27 @@ def pointcloud_cdr(humans, stamp_ns: int, frame_id: str = "map") -> bytes:
     pad2 = -(offset + 1) % 4
     return b"".join((_HEADER, header, b"\x00" * pad, struct.pack("<II", 1, n), fields, b"\x00" * (1 + pad2),
                      struct.pack("<III", _POINT_DTYPE.itemsize, len(data), len(data)), data, b"\x01"))
+
+
+def report_cdr(report: StepReport | EpisodeReport, stamp_ns: int) -> bytes:
+    """diagnostic_msgs/DiagnosticArray of a step or episode report, as :func:`~msg_adapters.to_diagnostic_array`
+    builds it (header frame ''; one status: level byte, name, message, hardware_id, values)."""
+    level, name, message, hardware_id, values = report_status(report)
+    header, offset = _stamped_header(stamp_ns, "")
+    pad = -offset % 4
+    out = [_HEADER, header, b"\x00" * pad, struct.pack("<I", 1), level]
+    offset += pad + 4 + 1
+    for text in (name, message, hardware_id):
+        data, offset = _string(text, offset)
+        out.append(data)
+    pad = -offset % 4
+    out += [b"\x00" * pad, struct.pack("<I", len(values))]
+    offset += pad + 4
+    for key, value in values:
+        for text in (key, value):
+            data, offset = _string(text, offset)
+            out.append(data)
+    return b"".join(out)
 
 
 # ----------------------------------------------------------------------------------------------- readers

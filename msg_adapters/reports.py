@@ -105,14 +105,21 @@ def _decode(text: str, kind: str, key: str) -> Any:
     return text
 
 
-def to_diagnostic_array(report: StepReport | EpisodeReport, stamp_ns: int) -> DiagnosticArray:
-    """A report -> DiagnosticArray with one status, stamped ``stamp_ns`` (sim time)."""
+def report_status(report: StepReport | EpisodeReport) -> tuple[bytes, str, str, str, list[tuple[str, str]]]:
+    """The one DiagnosticStatus a report is sent as: (level, name, message, hardware_id, [(key, value)]).
+
+    Raises ValueError for an unknown outcome."""
     if report.outcome not in OUTCOMES:
         raise ValueError(f"outcome must be one of {OUTCOMES}, got {report.outcome!r}")
-    status = DiagnosticStatus(level=LEVELS[report.outcome], name=report.NAME, message=report.outcome,
-                              hardware_id=HARDWARE_ID)
-    status.values = [KeyValue(key=f.name, value=_encode(getattr(report, f.name)))
-                     for f in dataclasses.fields(report)]
+    return (LEVELS[report.outcome], report.NAME, report.outcome, HARDWARE_ID,
+            [(f.name, _encode(getattr(report, f.name))) for f in dataclasses.fields(report)])
+
+
+def to_diagnostic_array(report: StepReport | EpisodeReport, stamp_ns: int) -> DiagnosticArray:
+    """A report -> DiagnosticArray with one status, stamped ``stamp_ns`` (sim time)."""
+    level, name, message, hardware_id, values = report_status(report)
+    status = DiagnosticStatus(level=level, name=name, message=message, hardware_id=hardware_id)
+    status.values = [KeyValue(key=key, value=value) for key, value in values]
     msg = DiagnosticArray()
     msg.header.stamp = ns_to_time(stamp_ns)
     msg.status = [status]

@@ -2,6 +2,7 @@
 entity our nodes have, and hands the rest to rclpy. One rclpy Context and ROS_DOMAIN_ID per test; bounded spins,
 no sleeps."""
 import threading
+import time
 
 import pytest
 
@@ -161,6 +162,45 @@ def test_coroutine_callbacks_and_qos_events_go_through_rclpy(context):
         pub.publish(String(data=str(i)))
     spin_until(executor, lambda: plain == ["0", "1", "2"], what="three messages")
     assert executor.fallback_spins == fallbacks
+
+
+def test_services_join_a_wait_only_when_housekeeping_is_due(context):
+    """Messages are taken at every wait; a service request waits for the next housekeeping wait (services and
+    QoS events are polled every housekeeping_period_s), then it is answered."""
+    server, client_node = Node("server", context=context), Node("client", context=context)
+    server.declare_parameter("answer", 42)
+    got = []
+    server.create_subscription(String, "t", lambda m: got.append(m.data), 10)
+    pub = client_node.create_publisher(String, "t", 10)
+    client = client_node.create_client(GetParameters, "/server/get_parameters")
+    lean = LeanExecutor(context=context, housekeeping_period_s=3600.0)
+    lean.add_node(server)
+    other = SingleThreadedExecutor(context=context)
+    other.add_node(client_node)
+    lean.spin_once(timeout_sec=0)  # a housekeeping wait: the next one is an hour away
+    assert client.wait_for_service(timeout_sec=10)  # (discovery: the executor plays no part)
+    spin_until(lean, lambda: pub.get_subscription_count() == 1, what="matching")
+    future = client.call_async(GetParameters.Request(names=["answer"]))
+    for i in range(3):  # published after the request
+        pub.publish(String(data=str(i)))
+    spin_until(lean, lambda: len(got) == 3, what="three messages between housekeeping waits")
+    for _ in range(5):
+        lean.spin_once(timeout_sec=0.01)
+        other.spin_once(timeout_sec=0.01)
+    assert not future.done()
+    lean._next_housekeeping_ns = 0  # housekeeping due now
+    deadline = time.monotonic() + 10
+    while not future.done() and time.monotonic() < deadline:
+        lean.spin_once(timeout_sec=0.01)
+        other.spin_once(timeout_sec=0.01)
+    assert future.done() and future.result().values[0].integer_value == 42
+    assert got == ["0", "1", "2"]
+
+
+@pytest.mark.parametrize("period", [-0.1, float("nan")])
+def test_a_bad_housekeeping_period_is_refused(context, period):
+    with pytest.raises(ValueError, match="housekeeping_period_s"):
+        LeanExecutor(context=context, housekeeping_period_s=period)
 
 
 def test_an_unknown_executor_choice_is_one_line_and_exit_2(monkeypatch, capsys):

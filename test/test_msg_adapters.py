@@ -1,4 +1,5 @@
 """msg_adapters: round trips and diagnostic errors, with no ROS graph (messages only)."""
+import dataclasses
 import math
 
 import numpy as np
@@ -232,6 +233,32 @@ def test_state_cdr_writers_give_what_rclpy_serializes(frame_id, child_frame_id):
         raw = pointcloud_cdr(humans, stamp, frame_id)
         assert deserialize_message(raw, PointCloud2) == cloud and len(raw) == len(serialize_message(cloud))
         assert deserialize_message(clock_cdr(stamp), Clock) == Clock(clock=ns_to_time(stamp))
+
+
+def test_report_cdr_gives_what_rclpy_serializes():
+    """The simulator publishes its step and episode reports as these bytes: rclpy (and the recorder, the
+    bag readers) must decode exactly to_diagnostic_array's message, for values of every length modulo 4."""
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from msg_adapters.cdr import report_cdr
+
+    rng = np.random.default_rng(5)
+    for i in range(40):
+        step = StepReport(scenario="s" * (i % 5), phase="test"[: i % 4],
+                          case_id=int(rng.integers(0, 10**i % 10**6 + 1)), step=i,
+                          time=float(rng.normal()) * 10**(i % 7), reward=float(rng.normal()),
+                          min_separation=math.inf if i % 3 == 0 else float(rng.random()), discomfort=bool(i % 2),
+                          outcome=("running", "success", "collision", "timeout")[i % 4])
+        episode = EpisodeReport(scenario="complex", phase="val", case_id=i, episode=i * 13, outcome="timeout",
+                                time=30.0, steps=120, discomfort_steps=i, total_reward=float(rng.normal()),
+                                start_ns=i, end_ns=10**i, time_limit=30.0, time_step=0.25, v_pref=1.0)
+        stamp = int(rng.integers(0, 2**31 * 10**9 - 1))
+        for report in (step, episode):
+            raw, msg = report_cdr(report, stamp), to_diagnostic_array(report, stamp)
+            assert deserialize_message(raw, DiagnosticArray) == msg and len(raw) == len(serialize_message(msg))
+            assert from_diagnostic_array(deserialize_message(raw, DiagnosticArray), type(report)) == report
+    with pytest.raises(ValueError, match="outcome"):
+        report_cdr(dataclasses.replace(step, outcome="won"), 0)
 
 
 def test_state_cdr_writers_refuse_what_the_builders_refuse():

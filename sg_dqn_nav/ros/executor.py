@@ -14,6 +14,13 @@ ready entities of one wait are queued and run one per :meth:`spin_once` call (as
 and called directly. A ready waitable (a QoS event such as an incompatible-QoS report) runs through rclpy's
 own handler; pending tasks (``create_task``, a future's done callbacks), service clients and coroutine
 callbacks (``async def``) make it hand the whole spin to ``SingleThreadedExecutor``.
+
+Services and QoS events are housekeeping here (the parameter services are 7 of a node's ~11 entities, the
+events 2 per publisher and subscription): they join a wait at most every ``housekeeping_period_s``
+(default 0.05 s; a wait without them ends by then), so a parameter request or an incompatible-QoS report
+is served up to that much later, and the many waits in between (a lockstep planner waits ~2000 times a
+second) skip them: each event costs a wait ~1 us of CPU, about a third of the planner's wait. ``0`` puts
+them into every wait, as rclpy does.
 """
 from __future__ import annotations
 
@@ -34,8 +41,12 @@ _SUBSCRIPTION, _TIMER, _SERVICE, _GUARD, _WAITABLE = range(5)
 class LeanExecutor(SingleThreadedExecutor):
     """A drop-in ``SingleThreadedExecutor`` (``spin``, ``spin_once``, ``spin_until_future_complete``)."""
 
-    def __init__(self, *, context=None) -> None:
+    def __init__(self, *, context=None, housekeeping_period_s: float = 0.05) -> None:
         super().__init__(context=context)
+        if not housekeeping_period_s >= 0:
+            raise ValueError(f"housekeeping_period_s must be >= 0, got {housekeeping_period_s!r}")
+        self._housekeeping_ns = int(housekeeping_period_s * 1e9)
+        self._next_housekeeping_ns = 0         # monotonic time of the next wait with services and events
         self._signature: tuple | None = None   # what the cached entity lists were built from
         self._entities: list = []              # (kind, entity) in rclpy's dispatch order
         self._pointers: list = []              # their handles' pointers (what the wait set reports)
@@ -121,6 +132,12 @@ class LeanExecutor(SingleThreadedExecutor):
         """One wait on every cached entity; queue what is ready. :return: something to run."""
         ws = self._wait_set
         ws.clear_entities()
+        now = time.monotonic_ns()
+        housekeeping = now >= self._next_housekeeping_ns
+        if housekeeping:
+            self._next_housekeeping_ns = now + self._housekeeping_ns
+        elif timeout_ns < 0 or timeout_ns > self._next_housekeeping_ns - now:
+            timeout_ns = self._next_housekeeping_ns - now  # back in time for the next housekeeping wait
         try:
             for kind, entity in self._entities:
                 handle = entity.handle
@@ -129,11 +146,13 @@ class LeanExecutor(SingleThreadedExecutor):
                 elif kind == _TIMER:
                     ws.add_timer(handle)
                 elif kind == _SERVICE:
-                    ws.add_service(handle)
+                    if housekeeping:
+                        ws.add_service(handle)
                 else:
                     ws.add_guard_condition(handle)
-            for _, (waitable, _) in self._waitables:
-                waitable.add_to_wait_set(ws)
+            if housekeeping:
+                for _, (waitable, _) in self._waitables:
+                    waitable.add_to_wait_set(ws)
         except InvalidHandle:  # destroyed by another thread since the lists were cached: rebuild them
             self._signature = None
             return False
@@ -145,10 +164,11 @@ class LeanExecutor(SingleThreadedExecutor):
             return False
         if not self._context.ok():
             raise ExternalShutdownException()
-        self._ready.extend(item for item in self._waitables if item[1][0].is_ready(ws))
+        if housekeeping:
+            self._ready.extend(item for item in self._waitables if item[1][0].is_ready(ws))
         ready = {_SUBSCRIPTION: set(ws.get_ready_entities("subscription")),
                  _TIMER: set(ws.get_ready_entities("timer")),
-                 _SERVICE: set(ws.get_ready_entities("service")),
+                 _SERVICE: set(ws.get_ready_entities("service")) if housekeeping else set(),
                  _GUARD: set(ws.get_ready_entities("guard_condition"))}
         self._ready.extend((kind, e) for (kind, e), pointer in zip(self._entities, self._pointers)
                            if pointer in ready[kind])

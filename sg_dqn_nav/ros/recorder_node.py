@@ -49,6 +49,7 @@ from msg_adapters import EpisodeReport, StepReport, diagnostic_values, from_diag
 from msg_adapters import topics as T
 
 from .. import __version__
+from .bag_yaml import fast_rosbags_yaml
 from .bags import PARTIAL_SUFFIX, rosbags_qos, typestore
 from ..schema import require_positive
 from .params import declare_params_or_destroy, params_from
@@ -82,6 +83,9 @@ class RecorderSettings:
     split_grace: float = 2.0
     """wall seconds after an episode report before its bag is written even if some of its messages are still
     missing"""
+    fast_bag_yaml: bool = True
+    """write the bags' metadata.yaml and QoS strings with sg_dqn_nav.ros.bag_yaml (the same documents, about
+    5x faster a bag than rosbags' ruamel.yaml); false = rosbags' own ruamel.yaml"""
 
     def __post_init__(self) -> None:
         if not self.topics or not all(t in T.TOPICS for t in self.topics):
@@ -141,7 +145,8 @@ class RecorderNode(Node):
         """Step reports received so far (over all episodes)."""
         self._high_water: dict[str, int] = {}
         self._policy = p.policy
-        self._last_step: StepReport | None = None
+        self._last_step_raw: bytes | None = None
+        """The latest step report, parsed only if an incomplete bag needs its scenario and case."""
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._names = {}
         for name in p.topics:
@@ -182,7 +187,8 @@ class RecorderNode(Node):
         self._pending.append(_Message(stamp, self._seq, resolved, spec.type_name, qos, bytes(raw)))
         if name == T.STEP:
             self.steps_received += 1
-        if name in (T.EPISODE, T.STEP, T.PLANNER_INFO):
+            self._last_step_raw = self._pending[-1].raw
+        elif name in (T.EPISODE, T.PLANNER_INFO):
             self._parse_report(name, raw)
         self._finalize()
 
@@ -192,12 +198,20 @@ class RecorderNode(Node):
             if name == T.EPISODE:
                 report = from_diagnostic_array(msg, EpisodeReport)
                 self._closing.append(_Closing(report, self._wall.now().nanoseconds))
-            elif name == T.STEP:
-                self._last_step = from_diagnostic_array(msg, StepReport)
             elif not self.p.policy:
                 self._policy = diagnostic_values(msg, "planner").get("policy", self._policy)
         except ValueError as exc:
             self.get_logger().warn(f"unreadable {name} report ({exc}); recorded anyway", throttle_duration_sec=5.0)
+
+    def _last_step_report(self) -> StepReport | None:
+        """The latest step report, or None if there is none or it cannot be read (warned)."""
+        if self._last_step_raw is None:
+            return None
+        try:
+            return from_diagnostic_array(deserialize_message(self._last_step_raw, DiagnosticArray), StepReport)
+        except ValueError as exc:
+            self.get_logger().warn(f"unreadable step report ({exc}): the open episode's bag is named unknown")
+            return None
 
     def _on_timer(self) -> None:
         self._finalize()
@@ -264,7 +278,7 @@ class RecorderNode(Node):
     def _write_all(self) -> None:
         self._finalize(force=True)
         if self._pending:
-            step = self._last_step
+            step = self._last_step_report()
             scenario, phase, case = (step.scenario, step.phase, step.case_id) if step else ("unknown", "", -1)
             self._write(self._pending, scenario, phase, case, {"outcome": "incomplete"})
             self._pending = []
@@ -284,20 +298,21 @@ class RecorderNode(Node):
         if partial.exists():  # left by a write of this episode that was interrupted
             shutil.rmtree(partial)
         writer = Writer(partial, version=9, storage_plugin=StoragePlugin.MCAP)
-        writer.open()
-        try:
-            connections = {}
-            for m in sorted(messages):
-                if m.topic not in connections:
-                    connections[m.topic] = writer.add_connection(m.topic, m.type_name, typestore=typestore(),
-                                                                 offered_qos_profiles=[rosbags_qos(m.qos)])
-                writer.write(connections[m.topic], m.stamp_ns, m.raw)
-            meta = {"scenario": scenario, "phase": phase, "case_id": str(case_id), "policy": self._policy or "unknown",
-                    "recorder": f"sg_dqn_nav {__version__}", **extra}
-            for key, value in meta.items():
-                writer.set_custom_data(key, value)
-        finally:
-            writer.close()
+        with fast_rosbags_yaml(self.p.fast_bag_yaml):
+            writer.open()
+            try:
+                connections = {}
+                for m in sorted(messages):
+                    if m.topic not in connections:
+                        connections[m.topic] = writer.add_connection(
+                            m.topic, m.type_name, typestore=typestore(), offered_qos_profiles=[rosbags_qos(m.qos)])
+                    writer.write(connections[m.topic], m.stamp_ns, m.raw)
+                meta = {"scenario": scenario, "phase": phase, "case_id": str(case_id),
+                        "policy": self._policy or "unknown", "recorder": f"sg_dqn_nav {__version__}", **extra}
+                for key, value in meta.items():
+                    writer.set_custom_data(key, value)
+            finally:
+                writer.close()
         # rosbags names the storage file after its folder: keep the bag self-consistent after the rename
         (partial / f"{partial.name}.mcap").rename(partial / f"{path.name}.mcap")
         _rename_storage_in_metadata(partial / "metadata.yaml", f"{partial.name}.mcap", f"{path.name}.mcap")

@@ -46,9 +46,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.task import Future
 
-from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped, to_diagnostic_array,
+from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped,
                           twist_to_velocity)
-from msg_adapters.cdr import clock_cdr, odometry_cdr, pointcloud_cdr
+from msg_adapters.cdr import clock_cdr, odometry_cdr, pointcloud_cdr, report_cdr
 from msg_adapters import topics as T
 from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
@@ -278,7 +278,7 @@ class CrowdSimNode(Node):
         report = StepReport(scenario=self.p.scenario, phase=self.p.phase, case_id=self.case_id,
                             step=len(self._rewards), time=res.time, reward=res.reward,
                             min_separation=res.min_separation, discomfort=res.discomfort, outcome=outcome)
-        self._pub[T.STEP].publish(to_diagnostic_array(report, self.now_ns))
+        self._pub[T.STEP].publish(report_cdr(report, self.now_ns))
         self._publish_state()
         if res.done:
             self._end_episode(res.outcome, res.time)
@@ -294,7 +294,7 @@ class CrowdSimNode(Node):
                                start_ns=self._episode_start_ns, end_ns=self.now_ns,
                                time_limit=self.cfg.time_limit, time_step=self.cfg.time_step,
                                v_pref=self.cfg.robot_v_pref)
-        self._pub[T.EPISODE].publish(to_diagnostic_array(report, self.now_ns))
+        self._pub[T.EPISODE].publish(report_cdr(report, self.now_ns))
         self.get_logger().info(f"episode {self._episode + 1}/{self.p.episodes} (case {self.case_id}): "
                                f"{name} at {time:.2f} s")
         self._terminal = True
