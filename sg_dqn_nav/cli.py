@@ -85,18 +85,17 @@ PAPER_ROWS = {
 }
 
 
-def _cmd_sweep_table(args: argparse.Namespace) -> int:
-    from .sweep import load_manifest, sweep_rows
+def _print_seed_tables(manifest: dict, scenarios: list[str], source: str) -> None:
+    """Table I/II rows (mean +- std over seeds, the paper's row beside) of a sweep-like manifest."""
+    from .sweep import sweep_rows
 
-    manifest = load_manifest(args.sweep)
-    scenarios = [args.scenario] if getattr(args, "scenario", None) else manifest["spec"]["scenarios"]
     cols = [("Success", "success", 3), ("Collision", "collision", 3), ("Timeout", "timeout", 3),
             ("Nav. Time(s)", "nav_time", 2), ("Disc. Rate", "disc_rate", 3), ("Avg. Return", "avg_return", 3),
             ("Run Time(ms)", "run_time_ms", 2)]
     for scenario in scenarios:
         rows = sweep_rows(manifest, scenario)
         print(f"{scenario} scenario, test cases 0..{manifest['spec']['test_cases'] - 1}, mean +- std over seeds "
-              f"(sweep {args.sweep})")
+              f"({source})")
         header = "| Method | seeds | " + " | ".join(c[0] for c in cols) + " |"
         print(header)
         print("|" + "---|" * (len(cols) + 2))
@@ -110,12 +109,33 @@ def _cmd_sweep_table(args: argparse.Namespace) -> int:
                                                            for _, k, d in cols) + " |")
         if not rows:
             print("(no evaluated seed yet)")
+
+
+def _cmd_sweep_table(args: argparse.Namespace) -> int:
+    from .sweep import load_manifest
+
+    manifest = load_manifest(args.sweep)
+    scenarios = [args.scenario] if getattr(args, "scenario", None) else manifest["spec"]["scenarios"]
+    _print_seed_tables(manifest, scenarios, f"sweep {args.sweep}")
+    return 0
+
+
+def _cmd_results_table(args: argparse.Namespace) -> int:
+    from .sweep import manifest_from_results
+
+    manifest = manifest_from_results(args.results)
+    scenarios = [args.scenario] if args.scenario else manifest["spec"]["scenarios"]
+    _print_seed_tables(manifest, scenarios, f"{len(args.results)} `evaluate --json` file(s)")
     return 0
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
+    if args.sweep is not None and args.results:
+        raise ValueError("--sweep and --results are two sources of seeds' results: give one")
     if args.sweep is not None:
         return _cmd_sweep_table(args)
+    if args.results:
+        return _cmd_results_table(args)
     args.scenario = args.scenario or "simple"
     import torch
 
@@ -345,6 +365,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sweep", type=Path, default=None, metavar="SWEEP",
                    help="print Table I/II from a `sg-dqn-nav sweep --out SWEEP` folder instead: every method's "
                         "mean +- std over its seeds beside the paper's row (all its scenarios unless --scenario)")
+    p.add_argument("--results", nargs="+", type=Path, default=None, metavar="JSON",
+                   help="print Table I/II from `sg-dqn-nav evaluate --json` files instead, one per seed's model "
+                        "(seeds trained outside a sweep): each (policy, scenario)'s mean +- std beside the paper's "
+                        "row; the files of a table must cover the same test cases")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
                         "--sim timeout_rule=time_limit --sim regoal_resets_velocity=false; repeatable")

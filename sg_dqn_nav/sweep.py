@@ -251,6 +251,35 @@ def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int
     return rows
 
 
+def manifest_from_results(paths: list[str | Path]) -> dict:
+    """A manifest, for :func:`sweep_rows`, of ``sg-dqn-nav evaluate --json`` files (one per seed's model).
+
+    Raises ValueError for a file that is not such an output or files that did not cover the same test cases."""
+    runs, cases = {}, set()
+    for i, path in enumerate(paths):
+        try:
+            data = json.loads(Path(path).read_text())
+            key = (data["policy"], data["scenario"])
+            metrics = {k: float(data[k]) for k in METRICS}
+            cases.add((data.get("phase"), data["first_case"], int(data["cases"])))
+        except FileNotFoundError:
+            raise
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"{path}: not JSON ({exc})") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: not an `sg-dqn-nav evaluate --json` output of test cases "
+                             f"({type(exc).__name__}: {exc})") from None
+        runs[str(i)] = {"policy": key[0], "scenario": key[1], "test_metrics": metrics, "file": str(path)}
+    if len(cases) != 1:
+        raise ValueError(f"the files cover different cases (phase, first case, count): {sorted(cases, key=str)}")
+    phase, first, count = cases.pop()
+    if phase != "test" or first != 0:
+        raise ValueError(f"a table reports test cases 0..N-1; these files are {phase} cases from {first}")
+    policies = list(dict.fromkeys(r["policy"] for r in runs.values()))
+    scenarios = list(dict.fromkeys(r["scenario"] for r in runs.values()))
+    return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count}, "runs": runs}
+
+
 def load_manifest(folder: str | Path) -> dict:
     path = Path(folder) / "manifest.json"
     if not path.exists():

@@ -156,3 +156,40 @@ def test_an_interrupted_group_resumes_exactly_inside_the_sweep(tmp_path):
         wb = torch.load(b / "last.pt", weights_only=False)["q_net"]
         assert all(torch.equal(wa[k], wb[k]) for k in wa)
     assert train_group_task(str(sweep), "sg_dqn", "simple", list(spec.seeds), cfg.to_dict())["skipped"]
+
+
+def _evaluate_json(path: Path, policy: str, scenario: str, success: float, nav_time: float, cases: int = 1000,
+                   first_case: int = 0) -> Path:
+    metrics = dict(success=success, collision=1 - success, timeout=0.0, nav_time=nav_time, disc_rate=0.02,
+                   avg_return=6.0, run_time_ms=2.0, cases=cases)
+    path.write_text(json.dumps(dict(metrics, policy=policy, scenario=scenario, phase="test", first_case=first_case,
+                                    episodes=[])))
+    return path
+
+
+def test_table_from_evaluate_json_files_gives_mean_and_std_over_them(tmp_path):
+    """Seeds trained outside a sweep: one `evaluate --json` per seed's model -> the same table."""
+    files = [_evaluate_json(tmp_path / f"s{i}.json", "sg_dqn", "simple", success, nav)
+             for i, (success, nav) in enumerate([(0.99, 10.0), (1.0, 11.0), (0.98, 12.0)])]
+    files.append(_evaluate_json(tmp_path / "orca.json", "orca", "simple", 0.9, 12.5))
+    proc = _cli("table", "--results", *map(str, files))
+    assert proc.returncode == 0, proc.stderr
+    assert "simple scenario, test cases 0..999, mean +- std over seeds (4 `evaluate --json` file(s))" in proc.stdout
+    assert "| sg_dqn | 3 | 0.990 +- 0.010 | 0.010 +- 0.010 | 0.000 +- 0.000 | 11.00 +- 1.00 |" in proc.stdout
+    assert "| sg_dqn (paper) | 6 | 0.996" in proc.stdout
+    assert "| orca | 1 | 0.900 | 0.100 |" in proc.stdout
+
+
+def test_table_from_results_refuses_mixed_cases_and_foreign_files(tmp_path):
+    a = _evaluate_json(tmp_path / "a.json", "sg_dqn", "simple", 1.0, 10.0)
+    fewer = _evaluate_json(tmp_path / "b.json", "sg_dqn", "simple", 1.0, 10.0, cases=100)
+    later = _evaluate_json(tmp_path / "c.json", "sg_dqn", "simple", 1.0, 10.0, first_case=500)
+    (tmp_path / "list.json").write_text("[1, 2]")
+    (tmp_path / "text.json").write_text("not json")
+    for files, says in [([a, fewer], "different cases"), ([later], "test cases 0..N-1"),
+                        ([a, tmp_path / "list.json"], "not an `sg-dqn-nav evaluate --json` output"),
+                        ([tmp_path / "text.json"], "not JSON"), ([tmp_path / "absent.json"], "absent.json")]:
+        proc = _cli("table", "--results", *map(str, files))
+        assert proc.returncode == 2 and "Traceback" not in proc.stderr and says in proc.stderr, proc.stderr
+    both = _cli("table", "--results", str(a), "--sweep", str(tmp_path))
+    assert both.returncode == 2 and "give one" in both.stderr
