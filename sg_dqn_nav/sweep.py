@@ -262,8 +262,8 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
             key = (data["policy"], data["scenario"])
             metrics = {k: float(data[k]) for k in METRICS}
             cases.add((data.get("phase"), data["first_case"], int(data["cases"])))
-        except FileNotFoundError:
-            raise
+        except OSError as exc:  # missing, a folder, unreadable
+            raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"{path}: not JSON ({exc})") from None
         except (KeyError, TypeError, ValueError) as exc:

@@ -188,7 +188,8 @@ def test_table_from_results_refuses_mixed_cases_and_foreign_files(tmp_path):
     (tmp_path / "text.json").write_text("not json")
     for files, says in [([a, fewer], "different cases"), ([later], "test cases 0..N-1"),
                         ([a, tmp_path / "list.json"], "not an `sg-dqn-nav evaluate --json` output"),
-                        ([tmp_path / "text.json"], "not JSON"), ([tmp_path / "absent.json"], "absent.json")]:
+                        ([tmp_path / "text.json"], "not JSON"),
+                        ([tmp_path / "absent.json"], "absent.json: cannot read"), ([tmp_path], "cannot read")]:
         proc = _cli("table", "--results", *map(str, files))
         assert proc.returncode == 2 and "Traceback" not in proc.stderr and says in proc.stderr, proc.stderr
     both = _cli("table", "--results", str(a), "--sweep", str(tmp_path))
