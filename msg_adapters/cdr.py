@@ -27,7 +27,7 @@ from types import SimpleNamespace
 from .humans import _POINT_DTYPE, crowd_array
 from .reports import EpisodeReport, StepReport, report_status
 from .robot import odometry_values
-from .stamps import split_ns
+from .stamps import cdr_byte_order, split_ns
 
 _HEADER = b"\x00\x01\x00\x00"
 _FLOAT32, _UINT32 = 7, 6  # sensor_msgs/PointField datatypes
@@ -132,9 +132,7 @@ class _Reader:
 
     def __init__(self, raw, what: str) -> None:
         self.raw, self.what = memoryview(raw), what
-        if len(self.raw) < 4 or self.raw[0] != 0 or self.raw[1] not in (0, 1):
-            raise ValueError(f"{what}: not a CDR message (encapsulation header {bytes(self.raw[:4])!r})")
-        self.endian = "<" if self.raw[1] == 1 else ">"
+        self.endian = cdr_byte_order(self.raw, what)
         self.offset = 0
 
     def read(self, fmt: str, align: int) -> tuple:

@@ -44,6 +44,15 @@ def time_to_ns(stamp) -> int:
     return int(stamp.sec) * NS_PER_S + int(stamp.nanosec)
 
 
+def cdr_byte_order(raw, what: str = "") -> str:
+    """The struct byte order ('<' or '>') of a CDR-serialized message, from its 4-byte encapsulation header;
+    ValueError (prefixed ``what: ``) if it has none."""
+    if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
+        prefix = f"{what}: " if what else ""
+        raise ValueError(f"{prefix}not a CDR message (encapsulation header {bytes(raw[:4])!r})")
+    return "<" if raw[1] == 1 else ">"
+
+
 def stamp_from_cdr(raw: bytes, msgtype: str) -> int | None:
     """The leading stamp of a CDR-serialized message in ns, or None if its type has none.
 
@@ -51,9 +60,7 @@ def stamp_from_cdr(raw: bytes, msgtype: str) -> int | None:
     :param msgtype: e.g. ``'nav_msgs/msg/Odometry'``; only the types in :data:`STAMP_AT_START`
         (and visualization_msgs/MarkerArray, through its first marker) have a stamp.
     """
-    if len(raw) < 4 or raw[0] != 0 or raw[1] not in (0, 1):
-        raise ValueError(f"not a CDR message (encapsulation header {bytes(raw[:4])!r})")
-    endian = "<" if raw[1] == 1 else ">"
+    endian = cdr_byte_order(raw)
     if msgtype in STAMP_AT_START:
         offset = 4
     elif msgtype == "visualization_msgs/msg/MarkerArray":

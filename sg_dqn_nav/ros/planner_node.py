@@ -224,8 +224,7 @@ class PlannerNode(Node):
         self.get_logger().warn(f"ignoring {topic}: {exc}" + ("" if self.p.lockstep else "; zero velocity"),
                                throttle_duration_sec=5.0)
         if not self.p.lockstep and self._answered_ns >= 0:
-            self._last_cmd = Twist()
-            self._cmd_pub.publish(self._last_cmd)
+            self._publish_zero()
 
     def _on_odom(self, msg) -> None:
         ns = time_to_ns(msg.header.stamp)
@@ -254,8 +253,7 @@ class PlannerNode(Node):
             f"that went back or a replayed message): " + ("ignored (lockstep)" if self.p.lockstep else "zero velocity"),
             throttle_duration_sec=5.0)
         if not self.p.lockstep and self._answered_ns >= 0:
-            self._last_cmd = Twist()  # the control timer repeats this, not the last moving command
-            self._cmd_pub.publish(self._last_cmd)
+            self._publish_zero()
         return True
 
     def _on_goal(self, msg) -> None:
@@ -353,8 +351,12 @@ class PlannerNode(Node):
         self._stale = True
         self._last_activity = self._wall.now().nanoseconds
         if not self.p.lockstep:
-            self._last_cmd = Twist()
-            self._cmd_pub.publish(self._last_cmd)
+            self._publish_zero()
+
+    def _publish_zero(self) -> None:
+        """Stop the robot: a zero command, which the control timer then repeats (not the last moving one)."""
+        self._last_cmd = Twist()
+        self._cmd_pub.publish(self._last_cmd)
 
     def _touch(self) -> None:
         self._last_activity = self._wall.now().nanoseconds
