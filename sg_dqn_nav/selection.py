@@ -26,12 +26,30 @@ from .names import VALUE_POLICIES
 from .sgdqn import SGDQNPolicy, checkpoint_policy, load_checkpoint, read_checkpoint, trained_policy
 
 
+LOOKAHEAD_CANDIDATES_PER_CALL = 8192
+"""(state, action, human) triples per one-step-lookahead call in batched validation. A whole validation batch
+(100 states x 81 actions x 10 humans) gives LM-SARL tens-of-MB intermediates (its local maps), which glibc
+hands out as fresh mmaps that page-fault on every step: a quarter of its validation time was the kernel's.
+In calls of this size the same decisions come 1.6x faster (LM-SARL) / 1.1x (MP-RGL); docs/results.md."""
+
+
 def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, actions_goal: torch.Tensor):
-    """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2)."""
+    """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2).
+
+    A one-step lookahead decides in chunks of states of at most :data:`LOOKAHEAD_CANDIDATES_PER_CALL`
+    (state, action, human) triples each (every state is decided on its own, so chunking changes no decision);
+    the SG-DQN planner takes the whole batch (its tensors are small)."""
+    def plan(rg: torch.Tensor, hg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+        if not isinstance(planner, OneStepLookahead):
+            return planner.plan(rg, hg, mask)
+        per_call = max(1, LOOKAHEAD_CANDIDATES_PER_CALL // (len(actions_goal) * max(1, hg.shape[1])))
+        return torch.cat([planner.plan(rg[i:i + per_call], hg[i:i + per_call], mask[i:i + per_call])
+                          for i in range(0, len(rg), per_call)])
+
     def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32),
                                torch.as_tensor(humans, dtype=torch.float32))
-        a = planner.plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
+        a = plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
         return goal_frame_to_world(actions_goal[a].double().numpy(), robot)
     return policy
 

@@ -213,3 +213,25 @@ def test_traced_predict_chooses_what_the_eager_lookahead_chooses(policy, checkpo
             eager = net.lookahead.plan(r, h, torch.ones(1, n, dtype=torch.bool))
             assert net.last_action == int(eager[0]), n
     assert net._plan_world.built == (5, 10, 20, 50)
+
+
+@pytest.mark.parametrize("policy", VALUE_POLICIES)
+def test_batched_validation_decides_in_chunks_as_in_one_call(policy, checkpoints, monkeypatch):
+    """`select`'s batched validation splits a lookahead batch into calls of LOOKAHEAD_CANDIDATES_PER_CALL
+    (state, action, human) triples: every state must get the action the whole batch in one call gives it."""
+    import sg_dqn_nav.selection as selection
+
+    net = make_policy(policy, SIM, checkpoints[policy])
+    calls = []
+    real_plan = net.lookahead.plan
+    monkeypatch.setattr(net.lookahead, "plan", lambda r, h, m: calls.append(len(r)) or real_plan(r, h, m))
+    rng = np.random.default_rng(11)
+    states = [random_world_state(rng, 10) for _ in range(37)]
+    robot, humans = np.stack([s[0] for s in states]), np.stack([s[1] for s in states])
+    chunked = selection.make_batch_policy(net.lookahead, net.actions_goal_frame)(robot, humans)
+    per_call = selection.LOOKAHEAD_CANDIDATES_PER_CALL // (81 * 10)
+    assert calls == [per_call] * (37 // per_call) + [37 % per_call]
+    monkeypatch.setattr(selection, "LOOKAHEAD_CANDIDATES_PER_CALL", 10 ** 9)
+    whole = selection.make_batch_policy(net.lookahead, net.actions_goal_frame)(robot, humans)
+    assert calls[-1] == 37
+    np.testing.assert_array_equal(chunked, whole)
