@@ -113,11 +113,15 @@ def _merged_encoders_update(learner, batch, active) -> None:
     learner.optimizer.minimize(((target - q_sa) ** 2).mean(-1) + m_loss, active)
 
 
-VARIANTS = {
-    "base": (_BASE_ATTENTION, None),
+def _trainer_update(learner, batch, active) -> None:
+    learner.update(batch, active)
+
+
+VARIANTS = {  # name: (GraphAttentionLayer.forward, update function)
+    "base": (_BASE_ATTENTION, _trainer_update),
     "merged_encoders": (_BASE_ATTENTION, _merged_encoders_update),
-    "detached_max": (_attention_forward(True, False), None),
-    "mulsum_attention": (_attention_forward(False, True), None),
+    "detached_max": (_attention_forward(True, False), _trainer_update),
+    "mulsum_attention": (_attention_forward(False, True), _trainer_update),
 }
 
 
@@ -134,7 +138,7 @@ def time_variants(scenario: str, S: int, names: list[str], rounds: int, updates:
         try:
             t0 = time.perf_counter()
             for batch in batches[:n]:
-                (update or (lambda lr, b, a: lr.update(b, a)))(learner, batch, active)
+                update(learner, batch, active)
             return (time.perf_counter() - t0) / n * 1e3
         finally:
             model_module.GraphAttentionLayer.forward = _BASE_ATTENTION

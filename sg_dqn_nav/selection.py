@@ -30,7 +30,7 @@ LOOKAHEAD_CANDIDATES_PER_CALL = 8192
 """(state, action, human) triples per one-step-lookahead call in batched validation. A whole validation batch
 (100 states x 81 actions x 10 humans) gives LM-SARL tens-of-MB intermediates (its local maps), which glibc
 hands out as fresh mmaps that page-fault on every step: a quarter of its validation time was the kernel's.
-In calls of this size the same decisions come 1.6x faster (LM-SARL) / 1.1x (MP-RGL); docs/results.md."""
+In calls of this size the same decisions come 1.57x faster (LM-SARL) / 1.33x (MP-RGL); docs/results.md."""
 
 
 def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, actions_goal: torch.Tensor):
