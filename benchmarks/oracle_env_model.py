@@ -29,6 +29,7 @@ from sg_dqn_nav.planner import RolloutPlanner  # noqa: E402
 from sg_dqn_nav.settings import PlannerConfig  # noqa: E402
 from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint  # noqa: E402
 
+
 def true_next_humans(sim: CrowdSim) -> np.ndarray:
     """The humans' next state (N, 5), world frame, as the simulator's next step will make it: its own ORCA step
     from the current state (RVO2 is given every position and velocity, so this extra call changes nothing),
@@ -66,12 +67,12 @@ class OraclePolicy:
     def __init__(self, path: Path, sim: CrowdSim) -> None:
         self.sim = sim
         shipped = SGDQNPolicy(load_checkpoint(path))
-        sim = shipped.checkpoint.sim_config
+        cfg = shipped.checkpoint.sim_config
         self.actions = shipped.actions_goal_frame
         self.oracle = _OracleModel()
-        self.planner = RolloutPlanner(shipped.checkpoint.q_net, self.oracle, self.actions, sim.reward,
-                                      PlannerConfig(depth=1, width=10, time_step=sim.time_step,
-                                                    discount=0.9 ** (sim.time_step * sim.robot_v_pref)))
+        self.planner = RolloutPlanner(shipped.checkpoint.q_net, self.oracle, self.actions, cfg.reward,
+                                      PlannerConfig(depth=1, width=10, time_step=cfg.time_step,
+                                                    discount=0.9 ** (cfg.time_step * cfg.robot_v_pref)))
         self.predicted: np.ndarray | None = None
         self.exact = self.checked = 0
 
