@@ -158,6 +158,34 @@ def test_recorder_writes_the_open_episode_on_close(tmp_path):
         bag_metrics(tmp_path)
 
 
+def test_a_bag_waits_for_the_planners_late_info_to_name_its_policy(tmp_path, monkeypatch):
+    """The planner's latched /planner/info can reach the recorder after a fast first episode has ended (seen
+    under load in CI: bag 0 said policy "unknown"). While a planner publishes info that has not arrived, a
+    finished episode's bag waits for it (up to split_grace) instead of being written without the name."""
+    real_publish_info = PlannerNode._publish_info
+    monkeypatch.setattr(PlannerNode, "_publish_info", lambda self: None)  # the info is "late"
+    with ros_context() as (context, _):
+        simulator = CrowdSimNode(context=context, parameter_overrides=params(
+            lockstep=True, episodes=EPISODES, wait_for_subscribers=2))
+        planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True,
+                                                                          use_sim_time=True))
+        recorder = RecorderNode(context=context, parameter_overrides=params(
+            output_dir=str(tmp_path), use_sim_time=True, split_grace=60.0))
+        executor = executor_with(context, simulator, planner, recorder)
+        assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
+        spin_until(executor, lambda: recorder.episodes_received >= 1, what="all of the first episode")
+        for _ in range(20):  # the recorder's timer runs its bag writing meanwhile
+            executor.spin_once(timeout_sec=0.02)
+        assert list(tmp_path.iterdir()) == []  # the first episode is complete but not written without its policy
+        real_publish_info(planner)
+        spin_until(executor, lambda: (tmp_path / "simple_test_case0000").is_dir(),
+                   what="the first bag, once the info is in")
+        bags = recorder.close()
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    assert len(bags) == EPISODES and [custom_metadata(p)["policy"] for p in sorted(bags)] == ["orca", "orca"]
+
+
 def test_a_ctrl_c_during_a_bag_write_loses_nothing(tmp_path, monkeypatch):
     """A KeyboardInterrupt in the middle of writing a finished episode's bag: the episode stays queued, the
     half-written folder is only a ``.partial`` one, and close() writes the whole episode under its name."""

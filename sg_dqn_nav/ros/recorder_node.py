@@ -13,7 +13,8 @@ message identical to the previous one on its topic (a lockstep simulator's resen
 unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages
 are stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the
 bag is written once the episode is complete (every step report received, ``/clock``, ``/odom``,
-``/humans`` and markers seen up to ``end_ns``, and the next episode begun), or ``split_grace`` wall
+``/humans`` and markers seen up to ``end_ns``, the next episode begun, and the policy known if a planner
+publishes ``/planner/info``), or ``split_grace`` wall
 seconds after the report, or at shutdown. Messages stamped later wait for the next episode's bag.
 
 **Bags.** ``<output_dir>/<scenario>_<phase>_case<id>/`` (``_1``, ``_2``... if taken), written with
@@ -233,7 +234,16 @@ class RecorderNode(Node):
         before publishing the next state)."""
         r = closing.report
         begun = any(self._high_water.get(name, -1) > r.end_ns for name in (T.CLOCK, T.ODOM))
-        return begun and self._has_all(closing)
+        return begun and self._has_all(closing) and self._policy_known()
+
+    def _policy_known(self) -> bool:
+        """The bag's ``policy`` metadata is known: the parameter, a ``/planner/info`` received, or no planner
+        publishing one. A lockstep simulator starts once /odom has its subscribers, which says nothing about
+        the recorder having matched the planner's latched info: under load a fast first episode ended before
+        it arrived and its bag said "unknown". Waiting is bounded by ``split_grace``."""
+        if self._policy or T.PLANNER_INFO not in self._names:
+            return True
+        return self.count_publishers(self._names[T.PLANNER_INFO]) == 0
 
     def _has_all(self, closing: _Closing) -> bool:
         """Every step report and state of the episode arrived (delivery on one topic is in order,
