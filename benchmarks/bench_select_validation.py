@@ -35,6 +35,11 @@ def timed(path: Path, cases: int, per_call: int) -> tuple[dict, float, float, fl
             r1.ru_minflt - r0.ru_minflt)
 
 
+def comparable(metrics: dict) -> dict:
+    """The metrics without run_time_ms (NaN for batched validation, so never equal to itself)."""
+    return {k: v for k, v in metrics.items() if k != "run_time_ms"}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", type=int, default=100)
@@ -50,9 +55,6 @@ def main() -> None:
             for name, per_call in settings.items():
                 runs[name].append(timed(path, args.cases, per_call))
         selection.LOOKAHEAD_CANDIDATES_PER_CALL = default
-        def comparable(m: dict) -> dict:
-            return {k: v for k, v in m.items() if k != "run_time_ms"}  # NaN for batched validation
-
         same = all(comparable(r[0]) == comparable(runs["chunked"][0][0]) for rs in runs.values() for r in rs)
         ratio = statistics.median(b[1] / a[1] for a, b in zip(runs["chunked"], runs["one call"]))
         print(f"{path.name}, val cases 0..{args.cases - 1}: same metrics {same}; one call / chunked = {ratio:.2f}x")

@@ -43,24 +43,12 @@ print("RESULT " + json.dumps(timings))
 
 UPDATE_CHILD = r"""
 import json, sys, time
-import numpy as np, torch
+import torch
 torch.set_num_threads(1)
-sys.path.insert(0, sys.argv[1])
-from crowd_sim_node.config import SimConfig
-from sg_dqn_nav.learners import make_learner
-from sg_dqn_nav.train import ReplayMemory, TrainConfig
+sys.path.insert(0, sys.argv[1] + "/benchmarks")
+from bench_update_variants import filled_learner  # 5000 random transitions per seed, target values cached
 scenario, S = sys.argv[2], int(sys.argv[3])
-sim = SimConfig.for_scenario(scenario)
-learner = make_learner("sg_dqn", TrainConfig(scenario=scenario), sim, list(range(S)))
-memory = ReplayMemory(20000, sim.human_num, S)
-rng = np.random.default_rng(0)
-for s in range(S):  # 5000 random goal-frame-like transitions per seed
-    n = 5000
-    robot = np.column_stack([rng.normal(size=(n, 4)), np.full(n, 0.3), rng.normal(size=(n, 2)), np.ones(n),
-                             np.full(n, 1.57)])
-    humans = rng.normal(size=(n, sim.human_num, 5)); humans[..., 4] = 0.3
-    memory.add(robot, humans, rng.integers(0, 81, n), rng.normal(size=n), robot, humans, np.zeros(n), seed=s)
-memory.sync_target_q(learner)
+learner, memory = filled_learner(scenario, S)
 gens = [torch.Generator().manual_seed(s) for s in range(S)]
 active = torch.ones(S, dtype=torch.bool)
 def one():

@@ -35,7 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from sg_dqn_nav import model as model_module  # noqa: E402
-from sg_dqn_nav.learners import make_learner, model_loss  # noqa: E402
+from sg_dqn_nav.learners import make_learner, model_loss, prediction_loss, td_target  # noqa: E402
 from sg_dqn_nav.model import GraphEncoder  # noqa: E402
 from sg_dqn_nav.train import ReplayMemory, TrainConfig  # noqa: E402
 
@@ -101,15 +101,8 @@ def _merged_encoders_update(learner, batch, active) -> None:
     z = q_net.trunk(H[:, 0, :, 0, :])
     adv = q_net.advantage(z)
     q_sa = (q_net.value(z) + adv - adv.mean(-1, keepdim=True)).gather(-1, batch["action"][..., None]).squeeze(-1)
-    with torch.no_grad():
-        next_online = q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
-        next_value = batch["next_target_q"].gather(-1, next_online.argmax(-1, keepdim=True)).squeeze(-1)
-        target = batch["reward"] + learner.step_discount * (1 - batch["done"]) * next_value
-    pred = batch["humans"] + learner.env_model.head(H[:, 1, :, 1:, :])
-    err = (pred - batch["pred_target"]) ** 2
-    m = batch["mask"][..., None].float()
-    dims = tuple(range(1, err.dim()))
-    m_loss = (err * m).sum(dim=dims) / (m.sum(dim=dims) * err.shape[-1]).clamp(min=1.0)
+    target = td_target(q_net, batch, learner.step_discount, learner.cfg.double_dqn)
+    m_loss = prediction_loss(batch["humans"] + learner.env_model.head(H[:, 1, :, 1:, :]), batch)
     learner.optimizer.minimize(((target - q_sa) ** 2).mean(-1) + m_loss, active)
 
 
@@ -166,10 +159,7 @@ def time_phases(scenario: str, S: int, updates: int) -> dict[str, float]:
         q_sa = learner.q_net(batch["robot"], batch["humans"], batch["mask"]).gather(
             -1, batch["action"][..., None]).squeeze(-1)
         t.append(time.perf_counter())
-        with torch.no_grad():
-            next_online = learner.q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
-            next_value = batch["next_target_q"].gather(-1, next_online.argmax(-1, keepdim=True)).squeeze(-1)
-            target = batch["reward"] + learner.step_discount * (1 - batch["done"]) * next_value
+        target = td_target(learner.q_net, batch, learner.step_discount, learner.cfg.double_dqn)
         t.append(time.perf_counter())
         m_loss = model_loss(learner.env_model, batch)
         t.append(time.perf_counter())

@@ -125,24 +125,33 @@ class _SeedsFlattened(torch.nn.Module):
 
 def td_loss(q_net: torch.nn.Module, batch: dict[str, torch.Tensor], step_discount: float,
             double_dqn: bool) -> torch.Tensor:
-    """Per-seed mean (y - Q(s, a))^2, (S,), with y = r + gamma (1 - done) Q'(s', a'); a' = argmax Q(s', .)
-    (Double DQN) or argmax Q'(s', .); Q'(s', .) = ``batch["next_target_q"]`` (the replay cache).
-    Every tensor of ``batch`` leads with (S, B)."""
+    """Per-seed mean (y - Q(s, a))^2, (S,), with y = :func:`td_target`. Every tensor of ``batch`` leads with
+    (S, B)."""
     q_sa = q_net(batch["robot"], batch["humans"], batch["mask"]).gather(-1, batch["action"][..., None]).squeeze(-1)
-    with torch.no_grad():
-        next_target = batch["next_target_q"]
-        if double_dqn:
-            next_online = q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
-            next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True)).squeeze(-1)
-        else:
-            next_value = next_target.max(-1).values
-        td_target = batch["reward"] + step_discount * (1.0 - batch["done"]) * next_value
-    return ((td_target - q_sa) ** 2).mean(dim=-1)
+    return ((td_target(q_net, batch, step_discount, double_dqn) - q_sa) ** 2).mean(dim=-1)
+
+
+@torch.no_grad()
+def td_target(q_net: torch.nn.Module, batch: dict[str, torch.Tensor], step_discount: float,
+              double_dqn: bool) -> torch.Tensor:
+    """y = r + gamma (1 - done) Q'(s', a'), (S, B); a' = argmax Q(s', .) (Double DQN) or argmax Q'(s', .);
+    Q'(s', .) = ``batch["next_target_q"]`` (the replay cache)."""
+    next_target = batch["next_target_q"]
+    if double_dqn:
+        next_online = q_net(batch["next_robot"], batch["next_humans"], batch["next_mask"])
+        next_value = next_target.gather(-1, next_online.argmax(-1, keepdim=True)).squeeze(-1)
+    else:
+        next_value = next_target.max(-1).values
+    return batch["reward"] + step_discount * (1.0 - batch["done"]) * next_value
 
 
 def model_loss(env_model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:
     """Per-seed MSE between predicted and real next human states (goal frame of t), padding excluded, (S,)."""
-    pred = env_model(batch["robot"], batch["humans"], batch["mask"])
+    return prediction_loss(env_model(batch["robot"], batch["humans"], batch["mask"]), batch)
+
+
+def prediction_loss(pred: torch.Tensor, batch: dict[str, torch.Tensor]) -> torch.Tensor:
+    """:func:`model_loss` of given predictions ``pred`` (S, B, N, 5) against ``batch["pred_target"]``."""
     err = (pred - batch["pred_target"]) ** 2
     m = batch["mask"][..., None].float()
     dims = tuple(range(1, err.dim()))
