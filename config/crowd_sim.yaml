@@ -19,9 +19,9 @@ crowd_sim:
                                 # forever
     publish_markers: true       # publish the RViz MarkerArray on crowd_sim/markers
     marker_period: 0.1          # wall seconds between two MarkerArrays at least (display only: a fast lockstep run
-                                # need not build one per state, RViz cannot show them), and one for the first state
-                                # of every episode; 0 = one per state. Nothing is built while crowd_sim/markers has
-                                # no subscriber
+                                # need not build one per state, RViz cannot show them), and one for the first and
+                                # the last state of every episode; 0 = one per state. Nothing is built while
+                                # crowd_sim/markers has no subscriber
     frame_id: map               # world frame of the humans, the goal and the markers
     odom_frame_id: odom         # frame of the odometry pose (identical to the world frame here)
     base_frame_id: base_link    # the robot's body frame (odometry child frame, cmd_vel frame)

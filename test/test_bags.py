@@ -186,6 +186,35 @@ def test_a_bag_waits_for_the_planners_late_info_to_name_its_policy(tmp_path, mon
     assert len(bags) == EPISODES and [custom_metadata(p)["policy"] for p in sorted(bags)] == ["orca", "orca"]
 
 
+def test_throttled_markers_do_not_hold_back_or_flag_a_finished_episode(tmp_path, monkeypatch):
+    """Markers are a throttled display topic (``marker_period`` wall seconds): a fast episode's last marker
+    can be its first state's. The recorder does not wait for markers up to the episode's end, so the last
+    episode counts as received once its states and step reports are in, and its bag is written without
+    the "never arrived" warning (which used to come, 2 s late, at the end of every recording)."""
+    real_publish_state = CrowdSimNode._publish_state
+    # a simulator that sends only each episode's first-state markers (as ours did before it sent the last)
+    monkeypatch.setattr(CrowdSimNode, "_publish_state", lambda self, terminal=False: real_publish_state(self))
+    said = []
+    real_say = RecorderNode._say
+    monkeypatch.setattr(RecorderNode, "_say", lambda self, line, warn=False: said.append((line, warn))
+                        or real_say(self, line, warn))
+    with ros_context() as (context, _):
+        simulator, planner, recorder = _nodes(context, tmp_path, EPISODES, marker_period=3600.0)
+        executor = executor_with(context, simulator, planner, recorder)
+        assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
+        spin_until(executor, lambda: recorder.episodes_received == EPISODES, what="every episode received")
+        bags = recorder.close()
+        records = simulator.records
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    assert not [line for line, warn in said if warn], said
+    assert len(bags) == EPISODES
+    for path, record in zip(sorted(bags), records):
+        ep = read_bag(path)
+        assert len(ep.steps) == len(record.rewards)
+        assert ep.counts.get(f"/{T.MARKERS}") == 1  # the first state's only
+
+
 def test_a_ctrl_c_during_a_bag_write_loses_nothing(tmp_path, monkeypatch):
     """A KeyboardInterrupt in the middle of writing a finished episode's bag: the episode stays queued, the
     half-written folder is only a ``.partial`` one, and close() writes the whole episode under its name."""

@@ -352,6 +352,27 @@ def test_repeated_or_backwards_stamps_are_stale_zero_and_not_fresh(context, stal
     spin_future(executor, again, what="a moving command for a newer state")
 
 
+def test_a_lockstep_planner_ignores_the_resend_of_a_state_it_answered_without_warning(context):
+    """A lockstep simulator publishes a state again after STATE_RESEND_S without an answer (the planner may have
+    matched late); if the planner did answer, the resend is ignored quietly: no second command, not stale."""
+    planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    answer = probe.next_command()
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)
+    spin_future(executor, answer, what="the answer")
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)  # the resend
+    spin_until(executor, lambda: planner.resent_states == 2, what="both resent messages seen")
+    assert planner.stale_messages == 0 and len(probe.commands) == 1
+    probe.publish_state(ROBOT, HUMANS, 100_000_000)  # older than the answered state: still stale, warned
+    spin_until(executor, lambda: planner.stale_messages == 2, what="the older state refused")
+    assert len(probe.commands) == 1
+    again = probe.next_command()
+    probe.publish_state(ROBOT, HUMANS, 500_000_000)
+    spin_future(executor, again, what="the answer to the next state")
+
+
 def test_the_sg_dqn_planner_starts_warm_and_a_crowd_size_change_builds_nothing(context):
     planner, probe = _planner(context, policy="sg_dqn", lockstep=True), StateProbe(context=context)
     traces = planner.policy._plan_world
@@ -417,8 +438,9 @@ def test_the_simulator_settings_are_ros_parameters(context):
 
 @pytest.mark.parametrize("period, subscribed", [(0.0, True), (1000.0, True), (0.0, False)])
 def test_sim_markers_follow_marker_period_and_are_not_built_for_nobody(context, monkeypatch, period, subscribed):
-    """Markers are display only: one per state with marker_period 0, at most one per period otherwise, and none
-    built while nobody subscribes; the states themselves are unaffected."""
+    """Markers are display only: one per state with marker_period 0, otherwise the first and the last state's
+    (the episode's start and end, in every bag) and at most one per period between, and none built while
+    nobody subscribes; the states themselves are unaffected."""
     from rclpy.node import Node
 
     from sg_dqn_nav.ros import sim_node
@@ -448,6 +470,9 @@ def test_sim_markers_follow_marker_period_and_are_not_built_for_nobody(context, 
     elif period == 0.0:  # every state (the first may precede the marker subscription's match)
         assert states - 1 <= len(built) <= states
         spin_until(executor, lambda: len(got) == len(built), what="every marker array")
-    else:
-        assert len(built) == 1
+    else:  # the first and the terminal state's, stamped at the episode's start and end
+        assert len(built) == 2
+        spin_until(executor, lambda: len(got) == 2, what="both marker arrays")
+        stamps = [m.markers[0].header.stamp.sec * 10**9 + m.markers[0].header.stamp.nanosec for m in got]
+        assert stamps == [0, round(sim.records[0].time * 1e9)]
     assert sim.records[0].outcome in ("success", "collision", "timeout") and states > 10

@@ -13,7 +13,7 @@ message identical to the previous one on its topic (a lockstep simulator's resen
 unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages
 are stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the
 bag is written once the episode is complete (every step report received, ``/clock``, ``/odom``,
-``/humans`` and markers seen up to ``end_ns``, the next episode begun, and the policy known if a planner
+``/humans`` seen up to ``end_ns`` (markers, throttled for display, are not awaited), the next episode begun, and the policy known if a planner
 publishes ``/planner/info``), or ``split_grace`` wall
 seconds after the report, or at shutdown. Messages stamped later wait for the next episode's bag.
 
@@ -247,9 +247,12 @@ class RecorderNode(Node):
 
     def _has_all(self, closing: _Closing) -> bool:
         """Every step report and state of the episode arrived (delivery on one topic is in order,
-        so a topic seen up to ``end_ns`` has delivered everything stamped before)."""
+        so a topic seen up to ``end_ns`` has delivered everything stamped before). Markers are not
+        awaited: they are a display topic throttled by the publisher's wall-clock period, so a fast
+        episode's last marker may be its first state's, and waiting for one at ``end_ns`` held the
+        last bag of every recording for ``split_grace`` and flagged it as missing messages."""
         r = closing.report
-        for name in (T.CLOCK, T.ODOM, T.HUMANS, T.MARKERS):
+        for name in (T.CLOCK, T.ODOM, T.HUMANS):
             if name in self._high_water and self._high_water[name] < r.end_ns:
                 return False
         if T.STEP in self._names:

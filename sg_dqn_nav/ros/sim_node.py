@@ -8,7 +8,8 @@ Publishes (resolved names in the root namespace; QoS profiles from :mod:`msg_ada
 - ``/humans`` sensor_msgs/PointCloud2, STATE_QOS: the crowd, same stamp as ``/odom``.
 - ``/goal_pose`` geometry_msgs/PoseStamped, LATCHED_QOS (transient local, depth 1).
 - ``/crowd_sim/markers`` visualization_msgs/MarkerArray, MARKER_QOS (if ``publish_markers``; at most one per
-  ``marker_period`` wall seconds besides the one of each episode's first state, none while nobody subscribes).
+  ``marker_period`` wall seconds besides those of each episode's first and last state, none while nobody
+  subscribes).
 - ``/crowd_sim/step`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: a :class:`~msg_adapters.StepReport`
   per step (reward, min separation, discomfort, outcome): what the bag metrics are computed from.
 - ``/crowd_sim/episode`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: an
@@ -96,7 +97,7 @@ class CrowdSimSettings:
     """publish the RViz MarkerArray on crowd_sim/markers"""
     marker_period: float = 0.1
     """wall seconds between two MarkerArrays at least (display only: a fast lockstep run need not build one per
-    state, RViz cannot show them), and one for the first state of every episode; 0 = one per state. Nothing is
+    state, RViz cannot show them), and one for the first and the last state of every episode; 0 = one per state. Nothing is
     built while crowd_sim/markers has no subscriber"""
     frame_id: str = "map"
     """world frame of the humans, the goal and the markers"""
@@ -279,7 +280,7 @@ class CrowdSimNode(Node):
                             step=len(self._rewards), time=res.time, reward=res.reward,
                             min_separation=res.min_separation, discomfort=res.discomfort, outcome=outcome)
         self._pub[T.STEP].publish(report_cdr(report, self.now_ns))
-        self._publish_state()
+        self._publish_state(terminal=res.done)
         if res.done:
             self._end_episode(res.outcome, res.time)
 
@@ -312,8 +313,10 @@ class CrowdSimNode(Node):
     def _publish_goal(self, stamp_ns: int) -> None:
         self._pub[T.GOAL].publish(goal_to_pose_stamped(self.cfg.robot_goal, stamp_ns, self.p.frame_id))
 
-    def _publish_state(self) -> None:
-        """Clock, odometry, crowd and markers of the current state, all stamped with the sim time."""
+    def _publish_state(self, terminal: bool = False) -> None:
+        """Clock, odometry, crowd and markers of the current state, all stamped with the sim time. A
+        ``terminal`` state (the episode's last) always gets its markers, like the first, so that every
+        bag shows where its episode ended."""
         obs, t = self._obs, self.now_ns
         # Written as CDR here (msg_adapters.cdr): what rclpy would build and serialize, in an eighth of the time
         self._state_cache = [clock_cdr(t), odometry_cdr(obs.robot, t, self.p.odom_frame_id, self.p.base_frame_id),
@@ -321,7 +324,7 @@ class CrowdSimNode(Node):
         for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS), self._state_cache):
             self._pub[name].publish(msg)
         now = self._wall.now().nanoseconds
-        if (T.MARKERS in self._pub and now - self._markers_sent_ns >= self.p.marker_period * 1e9
+        if (T.MARKERS in self._pub and (terminal or now - self._markers_sent_ns >= self.p.marker_period * 1e9)
                 and self._pub[T.MARKERS].get_subscription_count() > 0):
             self._pub[T.MARKERS].publish(crowd_markers(obs.robot, obs.humans, t, self.p.frame_id,
                                                        goal_radius=self.cfg.reward.goal_radius))
