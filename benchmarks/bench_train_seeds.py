@@ -5,7 +5,8 @@ one after the other, and reports episodes per minute per seed and for the group,
 collection and minibatch updates; the ratio to S = 1 is what transfers between machines (speeds move 3-5x
 between sessions here). Optionally the previous trainer (a git revision) runs the S = 1 case beside it.
 
-    python benchmarks/bench_train_seeds.py [--scenario simple] [--episodes 200] [--seeds-counts 1 2 4 6]
+    python benchmarks/bench_train_seeds.py [--policy sg_dqn] [--scenario simple] [--episodes 200]
+                                           [--seeds-counts 1 2 4 6]
     python benchmarks/bench_train_seeds.py --updates      # one minibatch update alone, per S, interleaved
 """
 from __future__ import annotations
@@ -19,6 +20,8 @@ import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+from sg_dqn_nav.names import LEARNED_POLICIES  # noqa: E402
 PAPER_SEEDS = [7, 17, 27, 37, 47, 57, 67, 77]
 
 CHILD = r"""
@@ -27,11 +30,11 @@ from pathlib import Path
 import torch
 torch.set_num_threads(1)
 sys.path.insert(0, sys.argv[1])
-from sg_dqn_nav.train import TrainConfig, train_seeds
+from sg_dqn_nav.train import policy_train_config, train_seeds
 scenario, episodes, S = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-seeds = json.loads(sys.argv[5])[:S]
-cfg = TrainConfig(scenario=scenario, episodes=episodes, val_interval=episodes, val_cases=10,
-                  target_update_episodes=min(500, episodes))
+seeds, policy = json.loads(sys.argv[5])[:S], sys.argv[6]
+cfg = policy_train_config(policy, scenario, seeds[0], dict(val_interval=episodes, val_cases=10,
+                          target_update_episodes=min(500, episodes)), episodes)
 timings = {}
 with tempfile.TemporaryDirectory() as tmp:
     t0 = time.perf_counter()
@@ -71,9 +74,9 @@ def bench_updates(S: int, scenario: str) -> float:
     return json.loads(lines[-1][len("RESULT "):])["update_ms"]
 
 
-def run(S: int, scenario: str, episodes: int) -> dict:
+def run(S: int, scenario: str, episodes: int, policy: str) -> dict:
     out = subprocess.run([sys.executable, "-c", CHILD, str(REPO), scenario, str(episodes), str(S),
-                          json.dumps(PAPER_SEEDS)], capture_output=True, text=True, cwd=REPO,
+                          json.dumps(PAPER_SEEDS), policy], capture_output=True, text=True, cwd=REPO,
                          env=dict(os.environ, OMP_NUM_THREADS="1"))
     lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
     if out.returncode != 0 or not lines:
@@ -83,6 +86,8 @@ def run(S: int, scenario: str, episodes: int) -> dict:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--policy", default="sg_dqn", choices=LEARNED_POLICIES,
+                        help="the learned policy trained (default sg_dqn; --updates times SG-DQN's update only)")
     parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
     parser.add_argument("--episodes", type=int, default=200, help="episodes per seed (default 200)")
     parser.add_argument("--seeds-counts", type=int, nargs="+", default=[1, 2, 4, 6])
@@ -101,11 +106,11 @@ def main() -> None:
         for S, ts in times.items():
             print(f"| {S} | {sorted(ts)[1]:.2f} | {sorted(ts)[1] / one_ms:.2f}x |")
         return
-    print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; scenario "
+    print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; {args.policy}, scenario "
           f"{args.scenario}, first {args.episodes} episodes per seed, parallel_envs 4, 1 thread", flush=True)
     rows, base = [], None
     for S in args.seeds_counts:
-        t = run(S, args.scenario, args.episodes)
+        t = run(S, args.scenario, args.episodes, args.policy)
         work = t["collect_s"] + t["update_s"]
         per_seed = args.episodes / (t["total_s"] / 60)
         base = base or t["total_s"] / (1 if S == 1 else S)

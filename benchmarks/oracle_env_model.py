@@ -21,7 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from crowd_sim_node.env import CrowdSim  # noqa: E402
+from crowd_sim_node.env import CrowdSim, next_reach_count  # noqa: E402
 from crowd_sim_node.frames import goal_frame_to_world, to_goal_frame  # noqa: E402
 from crowd_sim_node.metrics import compute_metrics  # noqa: E402
 from sg_dqn_nav.evaluate import run_episode  # noqa: E402
@@ -41,9 +41,7 @@ def true_next_humans(sim: CrowdSim) -> np.ndarray:
     next_pos = pos + new_vel * cfg.time_step
     if cfg.regoal and cfg.regoal_resets_velocity:
         at_goal = np.sqrt(((next_pos - goal) ** 2).sum(-1)) < radius
-        count = b.reach_count[0] + at_goal if cfg.regoal_count == "since_regoal" else np.where(
-            at_goal, b.reach_count[0] + 1, 0)
-        new_vel[count >= cfg.regoal_steps] = 0.0
+        new_vel[next_reach_count(b.reach_count[0], at_goal, cfg.regoal_count) >= cfg.regoal_steps] = 0.0
     return np.concatenate([next_pos, new_vel, radius[:, None]], -1)
 
 

@@ -286,11 +286,7 @@ class BatchCrowdSim:
         after the step, on the new positions, humans in index order). Returns (B, N) bool: who got one."""
         cfg = self.cfg
         dist = np.sqrt(((self.human_pos - self.human_goal) ** 2).sum(-1))
-        at_goal = dist < self.human_radius
-        if cfg.regoal_count == "since_regoal":
-            counted = self.reach_count + at_goal
-        else:
-            counted = np.where(at_goal, self.reach_count + 1, 0)
+        counted = next_reach_count(self.reach_count, dist < self.human_radius, cfg.regoal_count)
         self.reach_count = np.where(live[:, None], counted, self.reach_count)
         regoaled = live[:, None] & (self.reach_count >= cfg.regoal_steps)
         for b, i in zip(*np.nonzero(regoaled)):
@@ -304,6 +300,15 @@ class BatchCrowdSim:
         goals = [self.robot_goal[b]] + list(self.human_goal[b])
         radii = [cfg.robot_radius] + list(self.human_radius[b])
         self._new_goal(b, i, sample_new_goal(self._rngs[b], cfg, goals, radii))
+
+
+def next_reach_count(reach_count: np.ndarray, at_goal: np.ndarray, rule: str) -> np.ndarray:
+    """Each human's step count toward a new goal after a step that leaves them ``at_goal`` (bool, same shape):
+    ``since_regoal`` counts every step at the goal since the last new goal (the reference's), else only the
+    consecutive ones (an excursion resets the count)."""
+    if rule == "since_regoal":
+        return reach_count + at_goal
+    return np.where(at_goal, reach_count + 1, 0)
 
 
 def _checked_array(value, shape: tuple[int, ...], name: str, layout: str) -> np.ndarray:

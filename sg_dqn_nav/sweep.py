@@ -64,14 +64,9 @@ class SweepSpec:
         return [self.seeds[i:i + k] for i in range(0, len(self.seeds), k)]
 
     def train_config(self, policy: str, scenario: str):
-        from .train import TrainConfig
+        from .train import policy_train_config
 
-        values = dict(self.overrides)
-        if policy == "dueling_dqn":
-            values["planning_depth"] = 0
-        if self.episodes is not None:
-            values["episodes"] = self.episodes
-        return TrainConfig(scenario=scenario, seed=self.seeds[0], policy=policy, **values)
+        return policy_train_config(policy, scenario, self.seeds[0], dict(self.overrides), self.episodes)
 
 
 def group_dir(out: Path, policy: str, scenario: str) -> Path:

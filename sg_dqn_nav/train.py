@@ -507,10 +507,10 @@ def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
     return path
 
 
-def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes: int | None, resume: bool,
-               overrides: dict | None = None, progress: bool = True, from_bags: str | None = None,
-               seeds: list[int] | None = None) -> list[Path]:
-    """``sg-dqn-nav train``: one seed into OUT (``seed``), or several into OUT/seed_<N>/ (``seeds``)."""
+def policy_train_config(policy: str, scenario: str, seed: int = 7, overrides: dict | None = None,
+                        episodes: int | None = None) -> TrainConfig:
+    """The TrainConfig of one learned policy: ``overrides`` (TrainConfig fields) on the defaults, and the dueling
+    DQN at planning depth 0 (ValueError if asked for another depth)."""
     if policy not in LEARNED_POLICIES:
         raise ValueError(f"no trainer for policy {policy!r}: trainable policies are {LEARNED_POLICIES}")
     overrides = dict(overrides or {})
@@ -518,11 +518,18 @@ def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes:
         if overrides.get("planning_depth", 0) != 0:
             raise ValueError("dueling_dqn trains at planning depth 0; use --policy sg_dqn for depth > 0")
         overrides["planning_depth"] = 0
+    if episodes is not None:
+        overrides["episodes"] = episodes
+    return TrainConfig(scenario=scenario, seed=seed, policy=policy, **overrides)
+
+
+def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes: int | None, resume: bool,
+               overrides: dict | None = None, progress: bool = True, from_bags: str | None = None,
+               seeds: list[int] | None = None) -> list[Path]:
+    """``sg-dqn-nav train``: one seed into OUT (``seed``), or several into OUT/seed_<N>/ (``seeds``)."""
     group = seeds is not None
     seed_list = list(seeds) if group else [7 if seed is None else seed]
-    cfg = TrainConfig(scenario=scenario, seed=seed_list[0], policy=policy, **overrides)
-    if episodes is not None:
-        cfg = dataclasses.replace(cfg, episodes=episodes)
+    cfg = policy_train_config(policy, scenario, seed_list[0], overrides, episodes)
     outs = [Path(out) / f"seed_{s}" for s in seed_list] if group else [Path(out)]
     prefill = None
     if from_bags:

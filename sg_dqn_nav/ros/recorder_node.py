@@ -13,8 +13,8 @@ message identical to the previous one on its topic (a lockstep simulator's resen
 unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages
 are stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the
 bag is written once the episode is complete (every step report received, ``/clock``, ``/odom``,
-``/humans`` seen up to ``end_ns`` (markers, throttled for display, are not awaited), the next episode begun, and the policy known if a planner
-publishes ``/planner/info``), or ``split_grace`` wall
+``/humans`` seen up to ``end_ns`` (markers, throttled for display, are not awaited), the next episode
+begun, and the policy known if a planner publishes ``/planner/info``), or ``split_grace`` wall
 seconds after the report, or at shutdown. Messages stamped later wait for the next episode's bag.
 
 **Bags.** ``<output_dir>/<scenario>_<phase>_case<id>/`` (``_1``, ``_2``... if taken), written with

@@ -97,8 +97,8 @@ class CrowdSimSettings:
     """publish the RViz MarkerArray on crowd_sim/markers"""
     marker_period: float = 0.1
     """wall seconds between two MarkerArrays at least (display only: a fast lockstep run need not build one per
-    state, RViz cannot show them), and one for the first and the last state of every episode; 0 = one per state. Nothing is
-    built while crowd_sim/markers has no subscriber"""
+    state, RViz cannot show them), and one for the first and the last state of every episode; 0 = one per state.
+    Nothing is built while crowd_sim/markers has no subscriber"""
     frame_id: str = "map"
     """world frame of the humans, the goal and the markers"""
     odom_frame_id: str = "odom"
