@@ -352,22 +352,29 @@ def test_repeated_or_backwards_stamps_are_stale_zero_and_not_fresh(context, stal
     spin_future(executor, again, what="a moving command for a newer state")
 
 
-def test_a_lockstep_planner_ignores_the_resend_of_a_state_it_answered_without_warning(context):
+def test_a_lockstep_planner_ignores_the_simulators_resends_without_warning(context):
     """A lockstep simulator publishes a state again after STATE_RESEND_S without an answer (the planner may have
-    matched late); if the planner did answer, the resend is ignored quietly: no second command, not stale."""
+    matched late). The planner ignores the resend quietly, whether it answered the state (no second command) or
+    still waits for the goal (answered once, when the goal comes); older stamps are still stale and warned."""
     planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
     executor = executor_with(context, planner, probe)
-    probe.publish_goal(ROBOT[5:7])
     spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    probe.publish_state(ROBOT, HUMANS, 0)  # before the goal: held, not answered
+    probe.publish_state(ROBOT, HUMANS, 0)  # the resend
+    spin_until(executor, lambda: planner.resent_states == 2, what="both resent messages seen")
+    assert planner.stale_messages == 0 and probe.commands == []
+    answer = probe.next_command()
+    probe.publish_goal(ROBOT[5:7])
+    spin_future(executor, answer, what="the answer once the goal is in")
     answer = probe.next_command()
     probe.publish_state(ROBOT, HUMANS, 250_000_000)
     spin_future(executor, answer, what="the answer")
-    probe.publish_state(ROBOT, HUMANS, 250_000_000)  # the resend
-    spin_until(executor, lambda: planner.resent_states == 2, what="both resent messages seen")
-    assert planner.stale_messages == 0 and len(probe.commands) == 1
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)  # the resend of an answered state
+    spin_until(executor, lambda: planner.resent_states == 4, what="both resent messages seen")
+    assert planner.stale_messages == 0 and len(probe.commands) == 2
     probe.publish_state(ROBOT, HUMANS, 100_000_000)  # older than the answered state: still stale, warned
     spin_until(executor, lambda: planner.stale_messages == 2, what="the older state refused")
-    assert len(probe.commands) == 1
+    assert len(probe.commands) == 2
     again = probe.next_command()
     probe.publish_state(ROBOT, HUMANS, 500_000_000)
     spin_future(executor, again, what="the answer to the next state")

@@ -24,8 +24,9 @@ When it decides (one decision per state, i.e. per 0.25 s step):
 - **Stale states**: an ``/odom`` or ``/humans`` message whose stamp is not newer than that topic's message
   in the last answered state, or repeats the previous one (a clock that went back, a replayed message), is
   not obeyed: a zero Twist (lockstep: nothing) and one throttled warning naming the cause; it does not count as fresh.
-  In lockstep, the answered state arriving again is the simulator's resend of a state it has not seen answered
-  yet (its answer is on the way): ignored without a warning (``resent_states``).
+  In lockstep, the latest state arriving again is the simulator's resend of a state it has not seen answered
+  (the answer is on the way, or the planner still waits for the goal): ignored without a warning
+  (``resent_states``).
 - **Watchdog** (steady wall clock, so it fires even when a dead simulator stops ``/clock``): when no
   new state has arrived for ``state_timeout`` s since the last state or command, it publishes a zero
   Twist (again every ``state_timeout`` s while stale). In lockstep it only logs: the simulator does
@@ -197,7 +198,7 @@ class PlannerNode(Node):
         self.stale_messages = 0
         """State messages refused as stale (backwards or repeated stamps)."""
         self.resent_states = 0
-        """Lockstep: messages of the answered state received again (the simulator's resends), ignored."""
+        """Lockstep: messages of the latest state received again (the simulator's resends), ignored."""
         self.create_timer(min(0.1, p.state_timeout / 2), self._on_watchdog, clock=self._wall)
         if not p.lockstep:
             self.create_timer(CONTROL_PERIOD_S, self._on_control_timer)  # node clock: sim time if use_sim_time
@@ -250,9 +251,10 @@ class PlannerNode(Node):
         lockstep) the robot stops."""
         if ns > answered_ns and ns != previous_ns:
             return False
-        if self.p.lockstep and ns == previous_ns == answered_ns:
+        if self.p.lockstep and ns == previous_ns:
             # A lockstep simulator resends a state it has waited STATE_RESEND_S for (a planner that matched
-            # late may have missed it); this one was answered, the command is on its way: nothing is wrong.
+            # late may have missed it). This planner holds it already: answered (the command is on its way)
+            # or waiting for its pair or the goal. Nothing is wrong.
             self.resent_states += 1
             return True
         why = "repeats the previous stamp" if ns == previous_ns else "is not newer than the last answered one"
