@@ -23,11 +23,14 @@ if [ "$(cat "$STAMP" 2>/dev/null)" != "$WANT" ]; then
 fi
 export VIRTUAL_ENV="$REPO/.venv"
 export PATH="$VIRTUAL_ENV/bin:$PATH"
-export AMENT_PREFIX_PATH="$VIRTUAL_ENV${AMENT_PREFIX_PATH:+:$AMENT_PREFIX_PATH}"
 export ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST
 # colcon gives the lib/sg_dqn_nav/<exe> layout that `ros2 run` uses; --symlink-install keeps the
-# installed package pointing at this checkout.
-colcon --log-base log build --symlink-install --base-paths . --event-handlers console_direct- >/dev/null
+# installed package pointing at this checkout. The venv is an ament prefix for rclpy's package index only
+# (scripts/env.sh), not a colcon workspace: colcon warned about its missing local_setup files, so the build
+# sees AMENT_PREFIX_PATH without it (a sourced ROS install stays).
+BUILD_PREFIX_PATH="$(printf '%s' "${AMENT_PREFIX_PATH:-}" | tr ':' '\n' | { grep -vx "$VIRTUAL_ENV" || true; } | paste -sd: -)"
+AMENT_PREFIX_PATH="$BUILD_PREFIX_PATH" colcon --log-base log build --symlink-install --base-paths . \
+  --event-handlers console_direct- >/dev/null
 for exe in sg-dqn-nav sg-dqn-nav-demo; do
   ln -sf "$REPO/install/sg_dqn_nav/lib/sg_dqn_nav/$exe" "$VIRTUAL_ENV/bin/$exe"
 done
