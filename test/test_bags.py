@@ -32,21 +32,26 @@ def _nodes(context, out, episodes, **sim):
     return simulator, planner, recorder
 
 
-@pytest.fixture(scope="module")
-def run(tmp_path_factory):
-    """Two lockstep ORCA episodes recorded in-process; returns (bags folder, simulator records)."""
-    out = tmp_path_factory.mktemp("bags")
+def _record(out, episodes, **sim):
+    """``episodes`` lockstep ORCA episodes recorded in-process into ``out``; returns (bags, simulator records)."""
     with ros_context() as (context, _):
-        simulator, planner, recorder = _nodes(context, out, EPISODES)
+        simulator, planner, recorder = _nodes(context, out, episodes, **sim)
         executor = executor_with(context, simulator, planner, recorder)
         assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
         # The last bag is written once the recorder has all of the last episode, or at close.
-        spin_until(executor, lambda: recorder.episodes_received == EPISODES, what="the recorder catching up")
+        spin_until(executor, lambda: recorder.episodes_received == episodes, what="the recorder catching up")
         bags = recorder.close()
         records = simulator.records
         for node in (simulator, planner, recorder):
             node.destroy_node()
-    return out, bags, records
+    return bags, records
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    """Two lockstep ORCA episodes recorded in-process; returns (bags folder, bags, simulator records)."""
+    out = tmp_path_factory.mktemp("bags")
+    return (out, *_record(out, EPISODES))
 
 
 def test_one_bag_per_episode_with_metadata(run):
@@ -198,15 +203,7 @@ def test_throttled_markers_do_not_hold_back_or_flag_a_finished_episode(tmp_path,
     real_say = RecorderNode._say
     monkeypatch.setattr(RecorderNode, "_say", lambda self, line, warn=False: said.append((line, warn))
                         or real_say(self, line, warn))
-    with ros_context() as (context, _):
-        simulator, planner, recorder = _nodes(context, tmp_path, EPISODES, marker_period=3600.0)
-        executor = executor_with(context, simulator, planner, recorder)
-        assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
-        spin_until(executor, lambda: recorder.episodes_received == EPISODES, what="every episode received")
-        bags = recorder.close()
-        records = simulator.records
-        for node in (simulator, planner, recorder):
-            node.destroy_node()
+    bags, records = _record(tmp_path, EPISODES, marker_period=3600.0)
     assert not [line for line, warn in said if warn], said
     assert len(bags) == EPISODES
     for path, record in zip(sorted(bags), records):
