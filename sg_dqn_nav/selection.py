@@ -103,7 +103,9 @@ def list_candidates(run_dir: str | Path) -> list[Candidate]:
         info = torch.load(path, map_location="cpu", weights_only=False).get("train_info", {})
         out.append(Candidate(path, int(info.get("episodes", m.group(1))), info.get("val", {})))
     if not out:
-        raise ValueError(f"{run_dir} holds no ckpt_<episode>.pt files (written by `sg-dqn-nav train`)")
+        seed_runs = sorted(p.name for p in Path(run_dir).glob("seed_*") if any(p.glob("ckpt_*.pt")))
+        hint = f"; it is a `train --seeds` group: select one of its runs ({', '.join(seed_runs)})" if seed_runs else ""
+        raise ValueError(f"{run_dir} holds no ckpt_<episode>.pt files (written by `sg-dqn-nav train`){hint}")
     return sorted(out, key=lambda c: c.episode)
 
 

@@ -1,5 +1,6 @@
 """``sg-dqn-nav evaluate`` as a user runs it (a subprocess from the repo root)."""
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -98,7 +99,13 @@ def test_select_revalidates_the_checkpoints_of_a_run_and_copies_the_winner(tmp_p
     assert (tmp_path / "chosen.pt").read_bytes() == Path(chosen).read_bytes()
     empty = _cli("select", str(tmp_path / "nothing"))
     assert empty.returncode != 0 and "Traceback" not in empty.stderr
-    assert "holds no ckpt_<episode>.pt" in empty.stderr
+    assert "holds no ckpt_<episode>.pt" in empty.stderr and "group" not in empty.stderr
+    group = tmp_path / "group"
+    (group / "seed_17").mkdir(parents=True)
+    shutil.copy(chosen, group / "seed_17" / Path(chosen).name)
+    wrong = _cli("select", str(group))  # the group folder of `train --seeds`, not a seed's run
+    assert wrong.returncode != 0 and "Traceback" not in wrong.stderr
+    assert "`train --seeds` group: select one of its runs (seed_17)" in wrong.stderr
 
 
 def test_sim_overrides_build_the_scenario_config_with_nested_fields():
