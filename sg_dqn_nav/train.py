@@ -413,7 +413,11 @@ class SeedGroupTrainer:
                 raise ValueError(f"--resume: {path} was written by an older sg_dqn_nav (before the seed-batched "
                                  f"trainer); it cannot continue exactly: start a new --out folder")
             if st["train_config"] != run.cfg.to_dict():
-                raise ValueError(f"--resume: {path} was written with a different config: {st['train_config']}")
+                want, had = run.cfg.to_dict(), st["train_config"]
+                diff = ", ".join(f"{k} {had.get(k)!r} there, {want.get(k)!r} now" for k in sorted(set(want) | set(had))
+                                 if had.get(k) != want.get(k))
+                raise ValueError(f"--resume: {path} was written with a different config ({diff}): resume with "
+                                 "the same flags, or train into a new --out folder")
             self.learner.load_seed_state(s, st["learner"])
             self.memory.load_seed_state_dict(s, st["memory"])
             run.sample_rng.set_state(st["sample_rng"])

@@ -471,7 +471,7 @@ def test_training_writes_its_files_and_resumes_exactly(tmp_path: Path):
 
 def test_resume_refuses_a_different_config(tmp_path: Path):
     train(TrainConfig(**dict(TINY, episodes=3)), tmp_path, progress=False)
-    with pytest.raises(ValueError, match="different config"):
+    with pytest.raises(ValueError, match=r"different config \(learning_rate 0.0005 there, 0.001 now\)"):
         train(TrainConfig(**dict(TINY, episodes=3, learning_rate=1e-3)), tmp_path, resume=True, progress=False)
     state = torch.load(tmp_path / "train_state.pt", weights_only=False)
     del state["format"]  # as written before the seed-batched trainer
