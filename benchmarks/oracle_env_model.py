@@ -26,8 +26,7 @@ from crowd_sim_node.frames import goal_frame_to_world, to_goal_frame  # noqa: E4
 from crowd_sim_node.metrics import compute_metrics  # noqa: E402
 from sg_dqn_nav.evaluate import run_episode  # noqa: E402
 from sg_dqn_nav.planner import RolloutPlanner  # noqa: E402
-from sg_dqn_nav.settings import PlannerConfig  # noqa: E402
-from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint  # noqa: E402
+from sg_dqn_nav.sgdqn import SGDQNPolicy  # noqa: E402
 
 
 def true_next_humans(sim: CrowdSim) -> np.ndarray:
@@ -62,15 +61,13 @@ class OraclePolicy:
 
     name = "sg_dqn_oracle_model"
 
-    def __init__(self, path: Path, sim: CrowdSim) -> None:
+    def __init__(self, learned: SGDQNPolicy, sim: CrowdSim) -> None:
         self.sim = sim
-        shipped = SGDQNPolicy(load_checkpoint(path))
-        cfg = shipped.checkpoint.sim_config
-        self.actions = shipped.actions_goal_frame
+        self.actions = learned.actions_goal_frame
         self.oracle = _OracleModel()
-        self.planner = RolloutPlanner(shipped.checkpoint.q_net, self.oracle, self.actions, cfg.reward,
-                                      PlannerConfig(depth=1, width=10, time_step=cfg.time_step,
-                                                    discount=0.9 ** (cfg.time_step * cfg.robot_v_pref)))
+        # the learned policy's planner (Q network, reward, depth, width, discount) with the oracle as its model
+        self.planner = RolloutPlanner(learned.planner.q_net, self.oracle, self.actions, learned.planner.reward,
+                                      learned.planner.cfg)
         self.predicted: np.ndarray | None = None
         self.exact = self.checked = 0
 
@@ -103,7 +100,7 @@ def main() -> None:
     learned = SGDQNPolicy.from_file(args.model)
     cfg = learned.checkpoint.sim_config
     sim = CrowdSim(cfg)
-    oracle = OraclePolicy(args.model, sim)
+    oracle = OraclePolicy(learned, sim)
     rows = {"learned model": [], "oracle (true next crowd)": []}
     for case in range(args.first_case, args.first_case + args.cases):
         rows["oracle (true next crowd)"].append(run_episode(sim, oracle, args.phase, case))
