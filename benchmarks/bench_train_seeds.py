@@ -7,6 +7,7 @@ between sessions here). Optionally the previous trainer (a git revision) runs th
 
     python benchmarks/bench_train_seeds.py [--policy sg_dqn] [--scenario simple] [--episodes 200]
                                            [--seeds-counts 1 2 4 6]
+    python benchmarks/bench_train_seeds.py --processes 2  # S > 1 as concurrent groups, one per core
     python benchmarks/bench_train_seeds.py --updates      # one minibatch update alone, per S, interleaved
 """
 from __future__ import annotations
@@ -17,6 +18,7 @@ import os
 import platform
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,8 +33,7 @@ import torch
 torch.set_num_threads(1)
 sys.path.insert(0, sys.argv[1])
 from sg_dqn_nav.train import policy_train_config, train_seeds
-scenario, episodes, S = sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-seeds, policy = json.loads(sys.argv[5])[:S], sys.argv[6]
+scenario, episodes, seeds, policy = sys.argv[2], int(sys.argv[3]), json.loads(sys.argv[4]), sys.argv[5]
 cfg = policy_train_config(policy, scenario, seeds[0], dict(val_interval=episodes, val_cases=10,
                           target_update_episodes=min(500, episodes)), episodes)
 timings = {}
@@ -74,14 +75,33 @@ def bench_updates(S: int, scenario: str) -> float:
     return json.loads(lines[-1][len("RESULT "):])["update_ms"]
 
 
-def run(S: int, scenario: str, episodes: int, policy: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(REPO), scenario, str(episodes), str(S),
-                          json.dumps(PAPER_SEEDS), policy], capture_output=True, text=True, cwd=REPO,
-                         env=dict(os.environ, OMP_NUM_THREADS="1"))
-    lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
-    if out.returncode != 0 or not lines:
-        raise SystemExit(f"S={S} failed:\n{out.stderr[-3000:]}")
-    return json.loads(lines[-1][len("RESULT "):])
+def _child(seeds: list[int], scenario: str, episodes: int, policy: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", CHILD, str(REPO), scenario, str(episodes), json.dumps(seeds),
+                             policy], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+                            env=dict(os.environ, OMP_NUM_THREADS="1"))
+
+
+def run(S: int, scenario: str, episodes: int, policy: str, processes: int = 1) -> dict:
+    """Train the first S paper seeds, split over `processes` concurrent processes (seed groups as even as
+    possible, consecutive seeds together as `sweep --seeds-per-group` makes them); total_s is the wall time
+    until the last one ends."""
+    seeds, size = PAPER_SEEDS[:S], -(-S // processes)
+    groups = [seeds[i:i + size] for i in range(0, S, size)]
+    t0 = time.perf_counter()
+    children = [_child(g, scenario, episodes, policy) for g in groups]
+    results = []
+    for g, child in zip(groups, children):
+        stdout, stderr = child.communicate()
+        lines = [line for line in stdout.splitlines() if line.startswith("RESULT ")]
+        if child.returncode != 0 or not lines:
+            raise SystemExit(f"seeds {g} failed:\n{stderr[-3000:]}")
+        results.append(json.loads(lines[-1][len("RESULT "):]))
+    wall = time.perf_counter() - t0
+    if processes == 1:
+        return results[0]
+    # Per-phase times of concurrent processes are not additive in wall time: report the slowest process's.
+    slowest = max(results, key=lambda r: r["total_s"])
+    return dict(slowest, total_s=wall)
 
 
 def main() -> None:
@@ -91,9 +111,14 @@ def main() -> None:
     parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
     parser.add_argument("--episodes", type=int, default=200, help="episodes per seed (default 200)")
     parser.add_argument("--seeds-counts", type=int, nargs="+", default=[1, 2, 4, 6])
+    parser.add_argument("--processes", type=int, default=1,
+                        help="split each S > 1 over this many concurrent processes, one per core (what "
+                             "`sweep --seeds-per-group` does; S = 1 always runs alone); default 1")
     parser.add_argument("--updates", action="store_true",
                         help="time one minibatch update (batch 100 per seed) instead, 3 interleaved rounds, median")
     args = parser.parse_args()
+    if args.processes < 1 or args.processes > (os.cpu_count() or 1):
+        parser.error(f"--processes must be 1..{os.cpu_count()} (one single-threaded process per core)")
     if args.updates:
         times: dict[int, list[float]] = {S: [] for S in args.seeds_counts}
         for _ in range(3):
@@ -107,10 +132,11 @@ def main() -> None:
             print(f"| {S} | {sorted(ts)[1]:.2f} | {sorted(ts)[1] / one_ms:.2f}x |")
         return
     print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; {args.policy}, scenario "
-          f"{args.scenario}, first {args.episodes} episodes per seed, parallel_envs 4, 1 thread", flush=True)
+          f"{args.scenario}, first {args.episodes} episodes per seed, parallel_envs 4, 1 thread per process, "
+          f"S > 1 split over {args.processes} concurrent process(es)", flush=True)
     rows, base = [], None
     for S in args.seeds_counts:
-        t = run(S, args.scenario, args.episodes, args.policy)
+        t = run(S, args.scenario, args.episodes, args.policy, 1 if S == 1 else min(args.processes, S))
         work = t["collect_s"] + t["update_s"]
         per_seed = args.episodes / (t["total_s"] / 60)
         base = base or t["total_s"] / (1 if S == 1 else S)
