@@ -83,8 +83,9 @@ def _child(seeds: list[int], scenario: str, episodes: int, policy: str) -> subpr
 
 def run(S: int, scenario: str, episodes: int, policy: str, processes: int = 1) -> dict:
     """Train the first S paper seeds, split over `processes` concurrent processes (seed groups as even as
-    possible, consecutive seeds together as `sweep --seeds-per-group` makes them); total_s is the wall time
-    until the last one ends."""
+    possible, consecutive seeds together as `sweep --seeds-per-group` makes them). With one process total_s is
+    its training time; with several it is the wall time from their launch until the last one ends, so it also
+    holds their start-up (imports, about 2-3 s here): a slightly pessimistic ratio to one seed."""
     seeds, size = PAPER_SEEDS[:S], -(-S // processes)
     groups = [seeds[i:i + size] for i in range(0, S, size)]
     t0 = time.perf_counter()
