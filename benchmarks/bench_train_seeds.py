@@ -66,13 +66,18 @@ print("RESULT " + json.dumps({"update_ms": (time.perf_counter() - t0) / 200 * 1e
 """
 
 
+def _child_result(returncode: int, stdout: str, stderr: str, label: str) -> dict:
+    """The JSON a benchmark child printed on its last "RESULT " line; exits with its stderr if it failed."""
+    lines = [line for line in stdout.splitlines() if line.startswith("RESULT ")]
+    if returncode != 0 or not lines:
+        raise SystemExit(f"{label} failed:\n{stderr[-3000:]}")
+    return json.loads(lines[-1][len("RESULT "):])
+
+
 def bench_updates(S: int, scenario: str) -> float:
     out = subprocess.run([sys.executable, "-c", UPDATE_CHILD, str(REPO), scenario, str(S)], capture_output=True,
                          text=True, cwd=REPO, env=dict(os.environ, OMP_NUM_THREADS="1"))
-    lines = [line for line in out.stdout.splitlines() if line.startswith("RESULT ")]
-    if out.returncode != 0 or not lines:
-        raise SystemExit(f"S={S} failed:\n{out.stderr[-3000:]}")
-    return json.loads(lines[-1][len("RESULT "):])["update_ms"]
+    return _child_result(out.returncode, out.stdout, out.stderr, f"S={S}")["update_ms"]
 
 
 def _child(seeds: list[int], scenario: str, episodes: int, policy: str) -> subprocess.Popen:
@@ -93,10 +98,7 @@ def run(S: int, scenario: str, episodes: int, policy: str, processes: int = 1) -
     results = []
     for g, child in zip(groups, children):
         stdout, stderr = child.communicate()
-        lines = [line for line in stdout.splitlines() if line.startswith("RESULT ")]
-        if child.returncode != 0 or not lines:
-            raise SystemExit(f"seeds {g} failed:\n{stderr[-3000:]}")
-        results.append(json.loads(lines[-1][len("RESULT "):]))
+        results.append(_child_result(child.returncode, stdout, stderr, f"seeds {g}"))
     wall = time.perf_counter() - t0
     if processes == 1:
         return results[0]
@@ -135,12 +137,11 @@ def main() -> None:
     print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; {args.policy}, scenario "
           f"{args.scenario}, first {args.episodes} episodes per seed, parallel_envs 4, 1 thread per process, "
           f"S > 1 split over {args.processes} concurrent process(es)", flush=True)
-    rows, base = [], None
+    rows = []
     for S in args.seeds_counts:
         t = run(S, args.scenario, args.episodes, args.policy, 1 if S == 1 else min(args.processes, S))
         work = t["collect_s"] + t["update_s"]
         per_seed = args.episodes / (t["total_s"] / 60)
-        base = base or t["total_s"] / (1 if S == 1 else S)
         rows.append((S, t, per_seed))
         print(f"S={S}: {t['total_s']:.1f} s total ({t['collect_s']:.1f} collection, {t['update_s']:.1f} updates, "
               f"{t['validate_s']:.1f} validation); {per_seed:.1f} episodes/min per seed, "
