@@ -1,8 +1,9 @@
-"""``sg-dqn-nav``: the command-line entry point (subcommands: orca, evaluate, table, train, bag-metrics)."""
+"""``sg-dqn-nav``: the command-line entry point (subcommands: see `sg-dqn-nav --help`)."""
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -105,37 +106,38 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str) -> Non
             print(f"| {name} | {n} | " + " | ".join(cells) + " |")
             paper = PAPER_ROWS[scenario].get(name)
             if paper:
-                print(f"| {name} (paper) | 6 | " + " | ".join(f"{paper[k]:.{d}f}" if k in paper else "-"
+                print(f"| {name} (paper) | {6 if name in LEARNED_POLICIES else 1} | " + " | ".join(f"{paper[k]:.{d}f}" if k in paper else "-"
                                                            for _, k, d in cols) + " |")
         if not rows:
             print("(no evaluated seed yet)")
 
 
-def _cmd_sweep_table(args: argparse.Namespace) -> int:
-    from .sweep import load_manifest
+def _cmd_seed_tables(args: argparse.Namespace) -> int:
+    """Table I/II over seeds from sweep folders and/or result files, merged (each seed once)."""
+    from .sweep import load_manifest, manifest_from_results, merge_manifests
 
-    manifest = load_manifest(args.sweep)
+    sources = [(f"sweep {folder}", load_manifest(folder)) for folder in args.sweep or []]
+    if args.results:
+        sources.append((f"{len(args.results)} result file(s)", manifest_from_results(args.results)))
+    manifest = merge_manifests(sources)
     scenarios = [args.scenario] if getattr(args, "scenario", None) else manifest["spec"]["scenarios"]
-    _print_seed_tables(manifest, scenarios, f"sweep {args.sweep}")
+    _print_seed_tables(manifest, scenarios, "; ".join(name for name, _ in sources))
     return 0
 
 
-def _cmd_results_table(args: argparse.Namespace) -> int:
-    from .sweep import manifest_from_results
+def _cmd_archive(args: argparse.Namespace) -> int:
+    from .sweep import archive_sweep
 
-    manifest = manifest_from_results(args.results)
-    scenarios = [args.scenario] if args.scenario else manifest["spec"]["scenarios"]
-    _print_seed_tables(manifest, scenarios, f"{len(args.results)} `evaluate --json` file(s)")
+    written = archive_sweep(args.sweep, args.to)
+    for folder in written:
+        print(f"archived {folder}")
+    print(f"{len(written)} seed(s) of {args.sweep} archived under {args.to} (commit it; the sweep folder is not)")
     return 0
 
 
 def _cmd_table(args: argparse.Namespace) -> int:
-    if args.sweep is not None and args.results:
-        raise ValueError("--sweep and --results are two sources of seeds' results: give one")
-    if args.sweep is not None:
-        return _cmd_sweep_table(args)
-    if args.results:
-        return _cmd_results_table(args)
+    if args.sweep or args.results:
+        return _cmd_seed_tables(args)
     args.scenario = args.scenario or "simple"
     import torch
 
@@ -217,8 +219,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except OSError as exc:  # an unreachable --scheduler
         print(f"sg-dqn-nav sweep: error: {exc}", file=sys.stderr)
         return 1
-    args.sweep, args.scenario = args.out, None
-    return _cmd_sweep_table(args)
+    args.sweep, args.results, args.scenario = [args.out], None, None
+    return _cmd_seed_tables(args)
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
@@ -362,13 +364,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", default=None, help="checkpoint for the one learned policy listed (default: each "
                    "policy's shipped model)")
     p.add_argument("--json-dir", default=None, help="write one JSON per policy (metrics + episodes) here")
-    p.add_argument("--sweep", type=Path, default=None, metavar="SWEEP",
-                   help="print Table I/II from a `sg-dqn-nav sweep --out SWEEP` folder instead: every method's "
-                        "mean +- std over its seeds beside the paper's row (all its scenarios unless --scenario)")
+    p.add_argument("--sweep", nargs="+", type=Path, default=None, metavar="SWEEP",
+                   help="print Table I/II from `sg-dqn-nav sweep --out SWEEP` folders instead (no evaluation): "
+                        "every method's mean +- std over its seeds beside the paper's row (all their scenarios "
+                        "unless --scenario); combinable with --results")
     p.add_argument("--results", nargs="+", type=Path, default=None, metavar="JSON",
-                   help="print Table I/II from `sg-dqn-nav evaluate --json` files instead, one per seed's model "
-                        "(seeds trained outside a sweep): each (policy, scenario)'s mean +- std beside the paper's "
-                        "row; the files of a table must cover the same test cases")
+                   help="print Table I/II from result files instead, one per seed's model: `sg-dqn-nav evaluate "
+                        "--json` outputs or a sweep's (or `archive`'s) seed_<N>/test_metrics.json; each (policy, "
+                        "scenario)'s mean +- std beside the paper's row. All sources must cover the same test "
+                        "cases, and a seed may appear once")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
                         "--sim timeout_rule=time_limit --sim regoal_resets_velocity=false; repeatable")
@@ -423,6 +427,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dashboard", action="store_true", help="local cluster: serve the Dask dashboard on 127.0.0.1:8787")
     p.set_defaults(func=_cmd_sweep)
 
+    p = sub.add_parser("archive", help="copy a sweep's evaluated seeds (configs, logs, curves, selected checkpoints, "
+                                       "test metrics) to a folder to commit")
+    p.add_argument("sweep", type=Path, help="a `sg-dqn-nav sweep --out` folder")
+    p.add_argument("--to", required=True, type=Path, help="destination, e.g. results/runs/<name>; written as "
+                   "<policy>_<scenario>/seed_<N>/ plus sweep_manifest.json")
+    p.set_defaults(func=_cmd_archive)
+
     p = sub.add_parser("render", help="draw one episode as a GIF (or one step as a PNG), from a bag or a policy")
     p.add_argument("--bag", type=Path, default=None, help="an episode bag folder (recorded by the recorder)")
     p.add_argument("--policy", default=None, choices=POLICY_NAMES, help="simulate this policy instead")
@@ -468,13 +479,20 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return args.func(args)
+        code = args.func(args)
+        sys.stdout.flush()  # here, not at exit: a reader gone before the last block is handled below
+        return code
     except (ValueError, FileNotFoundError) as exc:
         print(f"sg-dqn-nav {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader of stdout went away (`sg-dqn-nav table ... | head`): stop quietly, as cat does. Point stdout
+        # at /dev/null so that the interpreter's final flush does not raise again (the Python docs' recipe).
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
 
 
 if __name__ == "__main__":

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from .names import LEARNED_POLICIES
+from .names import LEARNED_POLICIES, TABLE_POLICIES
 
 MANIFEST_FORMAT = "sg_dqn_nav/sweep-1"
 
@@ -120,17 +120,41 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
     trained_at = (folder / "last.pt").stat().st_mtime
     want = {"test_cases": test_cases, "select_val_cases": val_cases, "select_top": top, "trained_at": trained_at}
     if result_path.exists():
-        previous = json.loads(result_path.read_text())
+        previous = read_seed_result(result_path)
         if previous.get("spec") == want:
-            return {"skipped": True, **previous}
+            return {"skipped": True, "test": _metrics_of(previous), **previous}
     t0 = time.perf_counter()
-    winner, _ = select_checkpoint(folder, val_cases=val_cases, top=top)
+    winner, candidates = select_checkpoint(folder, val_cases=val_cases, top=top)
     cfg = SimConfig.for_scenario(scenario)
     metrics, _ = evaluate(make_policy(policy, cfg, winner.path), cfg, first_case=0, cases=test_cases, progress=False)
-    result = {"spec": want, "model": str(winner.path), "episode": winner.episode, "val": winner.val,
-              "test": metrics, "wall_time_s": time.perf_counter() - t0}
+    # The fields of an `sg-dqn-nav evaluate --json` output (so `table --results` reads this file as it is), then
+    # where the model came from: the seed, the selection (every re-validated candidate) and this task's spec.
+    result = dict(metrics, policy=policy, scenario=scenario, phase="test", first_case=0, seed=seed,
+                  model=str(winner.path), episode=winner.episode, val=winner.val,
+                  candidates=[{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates],
+                  spec=want, wall_time_s=time.perf_counter() - t0)
     result_path.write_text(json.dumps(result, indent=1))
-    return {"skipped": False, **result}
+    return {"skipped": False, "test": metrics, **result}
+
+
+def read_seed_result(path: str | Path) -> dict:
+    """A sweep seed's ``test_metrics.json`` in the ``evaluate --json`` layout (metrics at the top level, with
+    policy, scenario, phase, first_case). Files of the first sweep format kept the metrics under ``"test"`` and
+    named policy, scenario and seed only by their folder, ``<policy>_<scenario>/seed_<N>``: lifted here."""
+    path = Path(path)
+    data = json.loads(path.read_text())
+    if "test" in data and "policy" not in data:
+        group, seed = path.parent.parent.name, path.parent.name
+        policy = next((p for p in LEARNED_POLICIES if group.startswith(p + "_")), None)
+        if policy is None or not seed.startswith("seed_"):
+            raise ValueError(f"{path}: a first-format sweep result outside <policy>_<scenario>/seed_<N>/")
+        data = dict(data.pop("test"), policy=policy, scenario=group[len(policy) + 1:], phase="test",
+                    first_case=0, seed=int(seed[len("seed_"):]), **data)
+    return data
+
+
+def _metrics_of(result: dict) -> dict:
+    return {k: result[k] for k in (*METRICS, "cases")}
 
 
 # ------------------------------------------------------------------------------------------ driver
@@ -257,6 +281,7 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
             key = (data["policy"], data["scenario"])
             metrics = {k: float(data[k]) for k in METRICS}
             cases.add((data.get("phase"), data["first_case"], int(data["cases"])))
+            seed = None if data.get("seed") is None else int(data["seed"])  # a sweep's or an archived result
         except OSError as exc:  # missing, a folder, unreadable
             raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
@@ -264,7 +289,10 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
         except (KeyError, TypeError, ValueError) as exc:
             raise ValueError(f"{path}: not an `sg-dqn-nav evaluate --json` output of test cases "
                              f"({type(exc).__name__}: {exc})") from None
-        runs[str(i)] = {"policy": key[0], "scenario": key[1], "test_metrics": metrics, "file": str(path)}
+        if any(Path(r["file"]).resolve() == Path(path).resolve() for r in runs.values()):
+            raise ValueError(f"{path} is given twice: each seed's result counts once in a mean")
+        runs[str(i)] = {"policy": key[0], "scenario": key[1], "seed": seed, "test_metrics": metrics,
+                        "file": str(path)}
     if len(cases) != 1:
         raise ValueError(f"the files cover different cases (phase, first case, count): {sorted(cases, key=str)}")
     phase, first, count = cases.pop()
@@ -273,6 +301,72 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
     policies = list(dict.fromkeys(r["policy"] for r in runs.values()))
     scenarios = list(dict.fromkeys(r["scenario"] for r in runs.values()))
     return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count}, "runs": runs}
+
+
+def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
+    """One manifest, for :func:`sweep_rows`, of the evaluated runs of several (name, manifest) sources (sweeps and
+    :func:`manifest_from_results`), e.g. SG-DQN's seeds trained alone and the baselines' sweeps.
+
+    Raises ValueError when the sources cover different test cases or give one seed of a (policy, scenario) twice
+    (it would count twice in the mean)."""
+    runs, counts, seen = {}, {}, {}
+    policies, scenarios = [], []
+    for name, manifest in sources:
+        counts.setdefault(int(manifest["spec"]["test_cases"]), []).append(name)
+        policies += [p for p in manifest["spec"]["policies"] if p not in policies]
+        scenarios += [s for s in manifest["spec"]["scenarios"] if s not in scenarios]
+        for key, run in manifest["runs"].items():
+            if not run.get("test_metrics"):
+                continue  # a sweep's run not evaluated yet
+            if run.get("seed") is not None:
+                ident = (run["policy"], run["scenario"], int(run["seed"]))
+                if ident in seen:
+                    raise ValueError(f"seed {ident[2]} of {ident[0]}/{ident[1]} is given twice ({seen[ident]} and "
+                                     f"{run.get('file', name)}): each seed counts once in a mean")
+                seen[ident] = run.get("file", name)
+            runs[f"{name}:{key}"] = run
+    if len(counts) > 1:
+        raise ValueError("the sources cover different test cases: "
+                         + "; ".join(f"0..{n - 1} in {', '.join(names)}" for n, names in sorted(counts.items())))
+    # Rows in the paper's order, whatever order the sources came in.
+    policies.sort(key=lambda p: TABLE_POLICIES.index(p) if p in TABLE_POLICIES else len(TABLE_POLICIES))
+    scenarios.sort(key=lambda s: ("simple", "complex").index(s) if s in ("simple", "complex") else 2)  # I, II
+    return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": next(iter(counts))}, "runs": runs}
+
+
+def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
+    """Copy what later work needs of a sweep's evaluated seeds into ``dest/<policy>_<scenario>/seed_<N>/``:
+    config.json, val_log.json, training_curves.png, the selected checkpoint (``selected_ckpt_<episode>.pt``) and
+    ``test_metrics.json`` (the ``evaluate --json`` layout plus seed, selection and spec; no per-episode records),
+    and the manifest as ``dest/sweep_manifest.json``. Not the replay states or the other checkpoints. Returns
+    the seed folders written; rerunning overwrites them (a sweep archived again when more seeds are done)."""
+    import shutil
+
+    folder, dest = Path(folder), Path(dest)
+    manifest = load_manifest(folder)
+    done = [r for r in manifest["runs"].values() if r.get("status") == "done"]
+    if not done:
+        raise ValueError(f"{folder}: no seed is evaluated yet (nothing to archive)")
+    written = []
+    for run in done:
+        # The sweep folder, not the manifest's absolute paths: a sweep folder may have been moved or copied.
+        src = group_dir(folder, run["policy"], run["scenario"]) / f"seed_{run['seed']}"
+        result = read_seed_result(src / "test_metrics.json")
+        model = src / Path(result["model"]).name
+        if not model.exists():
+            raise FileNotFoundError(f"{model}: the selected checkpoint of {run['policy']}/{run['scenario']} seed "
+                                    f"{run['seed']} is missing")
+        target = dest / f"{run['policy']}_{run['scenario']}" / f"seed_{run['seed']}"
+        target.mkdir(parents=True, exist_ok=True)
+        for name in ("config.json", "val_log.json", "training_curves.png"):
+            if (src / name).exists():
+                shutil.copy2(src / name, target / name)
+        shutil.copy2(model, target / f"selected_{model.name}")
+        result["archived_model"] = f"selected_{model.name}"
+        (target / "test_metrics.json").write_text(json.dumps(result, indent=1))
+        written.append(target)
+    shutil.copy2(folder / "manifest.json", dest / "sweep_manifest.json")
+    return written
 
 
 def load_manifest(folder: str | Path) -> dict:

@@ -166,3 +166,14 @@ def test_value_baselines_refuse_planning_flags_and_sg_dqn_takes_the_planner_defa
     assert make_policy("lm_sarl", cfg, planning_width=PlannerConfig.width) is not None  # the node passes its default
     with pytest.raises(ValueError, match="takes no --planning-depth / --planning-width"):
         make_policy("lm_sarl", cfg, planning_width=3)
+
+
+def test_a_reader_that_goes_away_ends_the_command_quietly(two_runs):
+    """`sg-dqn-nav table --results ... | head -1`: the pipe closes before the output is written."""
+    (_, path), _ = two_runs
+    proc = subprocess.Popen([sys.executable, "-m", "sg_dqn_nav.cli", "table", "--results", str(path)], cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()  # the reader is gone before the first byte
+    stderr = proc.stderr.read()
+    assert proc.wait(timeout=120) == 1
+    assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr

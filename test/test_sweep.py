@@ -174,10 +174,11 @@ def test_table_from_evaluate_json_files_gives_mean_and_std_over_them(tmp_path):
     files.append(_evaluate_json(tmp_path / "orca.json", "orca", "simple", 0.9, 12.5))
     proc = _cli("table", "--results", *map(str, files))
     assert proc.returncode == 0, proc.stderr
-    assert "simple scenario, test cases 0..999, mean +- std over seeds (4 `evaluate --json` file(s))" in proc.stdout
+    assert "simple scenario, test cases 0..999, mean +- std over seeds (4 result file(s))" in proc.stdout
     assert "| sg_dqn | 3 | 0.990 +- 0.010 | 0.010 +- 0.010 | 0.000 +- 0.000 | 11.00 +- 1.00 |" in proc.stdout
     assert "| sg_dqn (paper) | 6 | 0.996" in proc.stdout
-    assert "| orca | 1 | 0.900 | 0.100 |" in proc.stdout
+    assert "| orca | 1 | 0.900 | 0.100 |" in proc.stdout and "| orca (paper) | 1 | 0.824" in proc.stdout
+    assert proc.stdout.index("| orca |") < proc.stdout.index("| sg_dqn |")  # the paper's order, not the files'
 
 
 def test_table_from_results_refuses_mixed_cases_and_foreign_files(tmp_path):
@@ -192,5 +193,95 @@ def test_table_from_results_refuses_mixed_cases_and_foreign_files(tmp_path):
                         ([tmp_path / "absent.json"], "absent.json: cannot read"), ([tmp_path], "cannot read")]:
         proc = _cli("table", "--results", *map(str, files))
         assert proc.returncode == 2 and "Traceback" not in proc.stderr and says in proc.stderr, proc.stderr
-    both = _cli("table", "--results", str(a), "--sweep", str(tmp_path))
-    assert both.returncode == 2 and "give one" in both.stderr
+    twice = _cli("table", "--results", str(a), str(tmp_path / "." / "a.json"))
+    assert twice.returncode == 2 and "given twice" in twice.stderr, twice.stderr
+
+
+def _table_rows(stdout: str) -> list[str]:
+    return [line for line in stdout.splitlines() if line.startswith("| sg_dqn")]
+
+
+def test_a_sweeps_seed_results_read_as_result_files_and_merge_with_others(tiny_sweep, tmp_path):
+    """A sweep's seed_<N>/test_metrics.json has the `evaluate --json` layout: `table --results` gives the sweep's
+    own table from them; a sweep and other files merge into one table, and a seed given twice is refused."""
+    out, _ = tiny_sweep
+    files = sorted(out.glob("sg_dqn_simple/seed_*/test_metrics.json"))
+    assert len(files) == 2
+    data = json.loads(files[0].read_text())
+    assert data["policy"] == "sg_dqn" and data["phase"] == "test" and data["first_case"] == 0 and data["cases"] == 3
+    assert data["seed"] in (7, 17) and data["candidates"] and "episodes" not in data
+    from_sweep = _cli("table", "--sweep", str(out))
+    from_files = _cli("table", "--results", *map(str, files))
+    assert from_sweep.returncode == 0 and from_files.returncode == 0, from_files.stderr
+    assert _table_rows(from_files.stdout) == _table_rows(from_sweep.stdout) and _table_rows(from_sweep.stdout)
+
+    orca = _evaluate_json(tmp_path / "orca.json", "orca", "simple", 0.8, 12.0, cases=3)
+    merged = _cli("table", "--sweep", str(out), "--results", str(orca))
+    assert merged.returncode == 0, merged.stderr
+    assert "| orca | 1 | 0.800 |" in merged.stdout and _table_rows(merged.stdout) == _table_rows(from_sweep.stdout)
+    twice = _cli("table", "--sweep", str(out), "--results", str(files[0]))
+    assert twice.returncode == 2 and "is given twice" in twice.stderr and "Traceback" not in twice.stderr
+    other_cases = _cli("table", "--sweep", str(out), "--results", str(_evaluate_json(tmp_path / "o.json", "orca",
+                                                                                      "simple", 0.8, 12.0)))
+    assert other_cases.returncode == 2 and "different test cases" in other_cases.stderr
+
+
+def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_path):
+    import torch
+
+    out, _ = tiny_sweep
+    dest = tmp_path / "archived"
+    proc = _cli("archive", str(out), "--to", str(dest))
+    assert proc.returncode == 0, proc.stderr
+    assert "2 seed(s)" in proc.stdout
+    for seed in (7, 17):
+        folder = dest / "sg_dqn_simple" / f"seed_{seed}"
+        result = json.loads((folder / "test_metrics.json").read_text())
+        assert result["seed"] == seed
+        assert {"config.json", "val_log.json", result["archived_model"]} <= {p.name for p in folder.iterdir()}
+        assert not list(folder.glob("train_state.pt")) and not list(folder.glob("ckpt_*.pt"))
+        ckpt = torch.load(folder / result["archived_model"], weights_only=False)
+        source = torch.load(result["model"], weights_only=False)
+        assert all(torch.equal(ckpt["q_net"][k], source["q_net"][k]) for k in source["q_net"])
+    assert (dest / "sweep_manifest.json").exists()
+    table = _cli("table", "--results", *map(str, sorted(dest.glob("*/seed_*/test_metrics.json"))))
+    assert table.returncode == 0 and _table_rows(table.stdout) == _table_rows(_cli("table", "--sweep", str(out)).stdout)
+
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    manifest = json.loads((out / "manifest.json").read_text())
+    for run in manifest["runs"].values():
+        run["status"] = "pending"
+    (empty / "manifest.json").write_text(json.dumps(manifest))
+    nothing = _cli("archive", str(empty), "--to", str(tmp_path / "x"))
+    assert nothing.returncode == 2 and "no seed is evaluated yet" in nothing.stderr and "Traceback" not in nothing.stderr
+
+
+def test_a_first_format_sweep_result_is_read_with_its_folder_naming_policy_and_seed(tmp_path):
+    from sg_dqn_nav.sweep import read_seed_result
+
+    metrics = dict(success=1.0, collision=0.0, timeout=0.0, nav_time=10.0, disc_rate=0.0, avg_return=6.0,
+                   run_time_ms=1.0, cases=5)
+    path = tmp_path / "dueling_dqn_complex" / "seed_27" / "test_metrics.json"
+    path.parent.mkdir(parents=True)
+    path.write_text(json.dumps({"spec": {}, "model": "m.pt", "episode": 500, "val": {}, "test": metrics}))
+    data = read_seed_result(path)
+    assert (data["policy"], data["scenario"], data["seed"], data["phase"], data["first_case"]) == \
+        ("dueling_dqn", "complex", 27, "test", 0)
+    assert data["cases"] == 5 and data["model"] == "m.pt" and "test" not in data
+    stray = tmp_path / "elsewhere" / "test_metrics.json"
+    stray.parent.mkdir()
+    stray.write_text(path.read_text())
+    with pytest.raises(ValueError, match="outside <policy>_<scenario>/seed_<N>"):
+        read_seed_result(stray)
+
+
+def test_merged_tables_list_scenarios_and_methods_in_the_papers_order(tmp_path):
+    from sg_dqn_nav.sweep import manifest_from_results, merge_manifests
+
+    files = [_evaluate_json(tmp_path / "a.json", "sg_dqn", "complex", 0.98, 12.0),
+             _evaluate_json(tmp_path / "b.json", "orca", "complex", 0.75, 14.0),
+             _evaluate_json(tmp_path / "c.json", "lm_sarl", "simple", 1.0, 11.0)]
+    merged = merge_manifests([("files", manifest_from_results(files))])
+    assert merged["spec"]["scenarios"] == ["simple", "complex"]
+    assert merged["spec"]["policies"] == ["orca", "lm_sarl", "sg_dqn"]
