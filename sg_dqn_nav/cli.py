@@ -86,9 +86,10 @@ PAPER_ROWS = {
 }
 
 
-def _print_seed_tables(manifest: dict, scenarios: list[str], source: str) -> None:
-    """Table I/II rows (mean +- std over seeds, the paper's row beside) of a sweep-like manifest."""
-    from .sweep import sweep_rows
+def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_seed: bool = False) -> None:
+    """Table I/II rows (mean +- std over seeds, the paper's row beside) of a sweep-like manifest; with
+    ``per_seed`` each seed's own row after them (seed, model, metrics)."""
+    from .sweep import seed_rows, sweep_rows
 
     cols = [("Success", "success", 3), ("Collision", "collision", 3), ("Timeout", "timeout", 3),
             ("Nav. Time(s)", "nav_time", 2), ("Disc. Rate", "disc_rate", 3), ("Avg. Return", "avg_return", 3),
@@ -97,8 +98,7 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str) -> Non
         rows = sweep_rows(manifest, scenario)
         print(f"{scenario} scenario, test cases 0..{manifest['spec']['test_cases'] - 1}, mean +- std over seeds "
               f"({source})")
-        header = "| Method | seeds | " + " | ".join(c[0] for c in cols) + " |"
-        print(header)
+        print("| Method | seeds | " + " | ".join(c[0] for c in cols) + " |")
         print("|" + "---|" * (len(cols) + 2))
         for name, mean, std, n in rows:
             cells = [f"{mean[k]:.{d}f} +- {std[k]:.{d}f}" if std[k] == std[k] else f"{mean[k]:.{d}f}"
@@ -106,10 +106,17 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str) -> Non
             print(f"| {name} | {n} | " + " | ".join(cells) + " |")
             paper = PAPER_ROWS[scenario].get(name)
             if paper:
-                print(f"| {name} (paper) | {6 if name in LEARNED_POLICIES else 1} | " + " | ".join(f"{paper[k]:.{d}f}" if k in paper else "-"
-                                                           for _, k, d in cols) + " |")
+                paper_cells = [f"{paper[k]:.{d}f}" if k in paper else "-" for _, k, d in cols]
+                print(f"| {name} (paper) | {6 if name in LEARNED_POLICIES else 1} | " + " | ".join(paper_cells) + " |")
         if not rows:
             print("(no evaluated seed yet)")
+        if per_seed and rows:
+            print(f"{scenario} scenario, each seed")
+            print("| Method | seed | model | " + " | ".join(c[0] for c in cols) + " |")
+            print("|" + "---|" * (len(cols) + 3))
+            for name, seed, model, metrics in seed_rows(manifest, scenario):
+                cells = [f"{metrics[k]:.{d}f}" for _, k, d in cols]
+                print(f"| {name} | {'-' if seed is None else seed} | {model or '-'} | " + " | ".join(cells) + " |")
 
 
 def _cmd_seed_tables(args: argparse.Namespace) -> int:
@@ -121,7 +128,7 @@ def _cmd_seed_tables(args: argparse.Namespace) -> int:
         sources.append((f"{len(args.results)} result file(s)", manifest_from_results(args.results)))
     manifest = merge_manifests(sources)
     scenarios = [args.scenario] if getattr(args, "scenario", None) else manifest["spec"]["scenarios"]
-    _print_seed_tables(manifest, scenarios, "; ".join(name for name, _ in sources))
+    _print_seed_tables(manifest, scenarios, "; ".join(name for name, _ in sources), per_seed=args.per_seed)
     return 0
 
 
@@ -219,7 +226,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     except OSError as exc:  # an unreachable --scheduler
         print(f"sg-dqn-nav sweep: error: {exc}", file=sys.stderr)
         return 1
-    args.sweep, args.results, args.scenario = [args.out], None, None
+    args.sweep, args.results, args.scenario, args.per_seed = [args.out], None, None, False
     return _cmd_seed_tables(args)
 
 
@@ -373,6 +380,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "--json` outputs or a sweep's (or `archive`'s) seed_<N>/test_metrics.json; each (policy, "
                         "scenario)'s mean +- std beside the paper's row. All sources must cover the same test "
                         "cases, and a seed may appear once")
+    p.add_argument("--per-seed", action="store_true",
+                   help="with --sweep/--results: each seed's row (seed, selected model) after the means")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "
                         "--sim timeout_rule=time_limit --sim regoal_resets_velocity=false; repeatable")

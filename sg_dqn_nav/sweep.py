@@ -270,6 +270,19 @@ def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int
     return rows
 
 
+def seed_rows(manifest: dict, scenario: str) -> list[tuple[str, int | None, str | None, dict]]:
+    """Every evaluated run of ``scenario``: (policy, seed or None, model file name or None, metrics), by policy
+    (the manifest's order) and seed."""
+    rows = []
+    for policy in manifest["spec"]["policies"]:
+        runs = [r for r in manifest["runs"].values()
+                if r["policy"] == policy and r["scenario"] == scenario and r.get("test_metrics")]
+        for r in sorted(runs, key=lambda r: (r.get("seed") is None, r.get("seed") or 0)):
+            model = Path(str(r["model"]).split(" ")[0]).name if r.get("model") else None
+            rows.append((policy, r.get("seed"), model, r["test_metrics"]))
+    return rows
+
+
 def manifest_from_results(paths: list[str | Path]) -> dict:
     """A manifest, for :func:`sweep_rows`, of ``sg-dqn-nav evaluate --json`` files (one per seed's model).
 
@@ -291,8 +304,8 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
                              f"({type(exc).__name__}: {exc})") from None
         if any(Path(r["file"]).resolve() == Path(path).resolve() for r in runs.values()):
             raise ValueError(f"{path} is given twice: each seed's result counts once in a mean")
-        runs[str(i)] = {"policy": key[0], "scenario": key[1], "seed": seed, "test_metrics": metrics,
-                        "file": str(path)}
+        runs[str(i)] = {"policy": key[0], "scenario": key[1], "seed": seed, "model": data.get("model"),
+                        "test_metrics": metrics, "file": str(path)}
     if len(cases) != 1:
         raise ValueError(f"the files cover different cases (phase, first case, count): {sorted(cases, key=str)}")
     phase, first, count = cases.pop()

@@ -219,6 +219,11 @@ def test_a_sweeps_seed_results_read_as_result_files_and_merge_with_others(tiny_s
     merged = _cli("table", "--sweep", str(out), "--results", str(orca))
     assert merged.returncode == 0, merged.stderr
     assert "| orca | 1 | 0.800 |" in merged.stdout and _table_rows(merged.stdout) == _table_rows(from_sweep.stdout)
+    per_seed = _cli("table", "--sweep", str(out), "--results", str(orca), "--per-seed")
+    assert per_seed.returncode == 0, per_seed.stderr
+    seed_lines = per_seed.stdout.split("simple scenario, each seed")[1].splitlines()
+    assert [line.split(" | ")[1] for line in seed_lines if line.startswith("| sg_dqn |")] == ["7", "17"]
+    assert any(line.startswith("| orca | - | - | 0.800 |") for line in seed_lines)
     twice = _cli("table", "--sweep", str(out), "--results", str(files[0]))
     assert twice.returncode == 2 and "is given twice" in twice.stderr and "Traceback" not in twice.stderr
     other_cases = _cli("table", "--sweep", str(out), "--results", str(_evaluate_json(tmp_path / "o.json", "orca",
@@ -254,7 +259,8 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
         run["status"] = "pending"
     (empty / "manifest.json").write_text(json.dumps(manifest))
     nothing = _cli("archive", str(empty), "--to", str(tmp_path / "x"))
-    assert nothing.returncode == 2 and "no seed is evaluated yet" in nothing.stderr and "Traceback" not in nothing.stderr
+    assert nothing.returncode == 2 and "no seed is evaluated yet" in nothing.stderr
+    assert "Traceback" not in nothing.stderr
 
 
 def test_a_first_format_sweep_result_is_read_with_its_folder_naming_policy_and_seed(tmp_path):
