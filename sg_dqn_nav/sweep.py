@@ -158,8 +158,27 @@ def _metrics_of(result: dict) -> dict:
 
 
 # ------------------------------------------------------------------------------------------ driver
+def _workers_malloc_like_a_plain_process() -> None:
+    """Drop ``MALLOC_TRIM_THRESHOLD_`` from the environment Dask's nanny gives the workers it spawns.
+
+    Dask sets it (``distributed.nanny.pre-spawn-environ``, 65536) to return freed memory to the OS. In glibc any
+    such setting also freezes the mmap threshold at 128 KiB, so every tensor above it (most activations of a
+    minibatch update) is a fresh mmap whose pages fault in one by one and are unmapped again: measured on a
+    training of six dueling-DQN seeds, 64x the page faults, 18 s of kernel time per 47 s of user time, 1.45x the
+    wall time of the same training in a plain process (docs/results.md). Without it the workers run training as
+    ``sg-dqn-nav train`` does. Set for the driver's lifetime, so a worker the nanny restarts gets the same."""
+    import dask
+    import distributed  # noqa: F401  (registers the distributed.* config defaults)
+
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    dask.config.set({"distributed.nanny.pre-spawn-environ": environ})
+
+
 def _local_cluster(workers: int, dashboard: bool):
     from dask.distributed import LocalCluster
+
+    _workers_malloc_like_a_plain_process()
 
     # Every port on loopback: the scheduler, its HTTP endpoint (health/metrics; the Bokeh dashboard when asked
     # and installed), the workers and their nannies. Without an address the HTTP endpoint takes the host.

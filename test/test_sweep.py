@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -121,6 +122,9 @@ def test_the_local_cluster_listens_on_loopback_only():
                      for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
         assert len(listening) >= 5  # scheduler, its HTTP endpoint, two workers and their nannies
         assert all(addr.ip == "127.0.0.1" for addr in listening), listening
+        # Dask's MALLOC_TRIM_THRESHOLD_ would make every tensor over 128 KiB a page-faulting mmap (1.45x slower)
+        assert set(client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values()) == {None}
+        assert set(client.run(lambda: os.environ.get("OMP_NUM_THREADS")).values()) == {"1"}  # the rest is kept
     finally:
         client.close()
         cluster.close()
