@@ -393,6 +393,8 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
         for name in ("config.json", "val_log.json", "training_curves.png"):
             if (src / name).exists():
                 shutil.copy2(src / name, target / name)
+        for stale in target.glob("selected_ckpt_*.pt"):  # an earlier archive's choice, if the seed was re-selected
+            stale.unlink()
         shutil.copy2(model, target / f"selected_{model.name}")
         result["archived_model"] = f"selected_{model.name}"
         (target / "test_metrics.json").write_text(json.dumps(result, indent=1))

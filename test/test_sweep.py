@@ -240,6 +240,9 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
 
     out, _ = tiny_sweep
     dest = tmp_path / "archived"
+    earlier = dest / "sg_dqn_simple" / "seed_7" / "selected_ckpt_999.pt"  # an earlier archive's other choice
+    earlier.parent.mkdir(parents=True)
+    earlier.write_bytes(b"old")
     proc = _cli("archive", str(out), "--to", str(dest))
     assert proc.returncode == 0, proc.stderr
     assert "2 seed(s)" in proc.stdout
@@ -249,6 +252,7 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
         assert result["seed"] == seed
         assert {"config.json", "val_log.json", result["archived_model"]} <= {p.name for p in folder.iterdir()}
         assert not list(folder.glob("train_state.pt")) and not list(folder.glob("ckpt_*.pt"))
+        assert [p.name for p in folder.glob("selected_*.pt")] == [result["archived_model"]]
         ckpt = torch.load(folder / result["archived_model"], weights_only=False)
         source = torch.load(result["model"], weights_only=False)
         assert all(torch.equal(ckpt["q_net"][k], source["q_net"][k]) for k in source["q_net"])
