@@ -133,7 +133,9 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
                   model=str(winner.path), episode=winner.episode, val=winner.val,
                   candidates=[{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates],
                   spec=want, wall_time_s=time.perf_counter() - t0)
-    result_path.write_text(json.dumps(result, indent=1))
+    partial = result_path.with_suffix(".tmp")  # written whole or not at all: a kill mid-write is redone next time
+    partial.write_text(json.dumps(result, indent=1))
+    partial.replace(result_path)
     return {"skipped": False, "test": metrics, **result}
 
 
@@ -163,9 +165,9 @@ def _workers_malloc_like_a_plain_process() -> None:
 
     Dask sets it (``distributed.nanny.pre-spawn-environ``, 65536) to return freed memory to the OS. In glibc any
     such setting also freezes the mmap threshold at 128 KiB, so every tensor above it (most activations of a
-    minibatch update) is a fresh mmap whose pages fault in one by one and are unmapped again: measured on a
-    training of six dueling-DQN seeds, 64x the page faults, 18 s of kernel time per 47 s of user time, 1.45x the
-    wall time of the same training in a plain process (docs/results.md). Without it the workers run training as
+    minibatch update) is a fresh mmap whose pages fault in one by one and are unmapped again: with six seeds in
+    one process, 80-200x the page faults and 1.2x (dueling DQN) to 1.7x (MP-RGL) the CPU time of the same training
+    in a plain process (docs/results.md, benchmarks/bench_sweep_malloc.py). Without it the workers run training as
     ``sg-dqn-nav train`` does. Set for the driver's lifetime, so a worker the nanny restarts gets the same."""
     import dask
     import distributed  # noqa: F401  (registers the distributed.* config defaults)
