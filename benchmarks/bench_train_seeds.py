@@ -3,12 +3,14 @@
 Each configuration trains the same first EPISODES episodes per seed in a fresh process (one torch thread),
 one after the other, and reports episodes per minute per seed and for the group, with the split between
 collection and minibatch updates; the ratio to S = 1 is what transfers between machines (speeds move 3-5x
-between sessions here). Optionally the previous trainer (a git revision) runs the S = 1 case beside it.
+between sessions here). With ``--against REV`` each S also trains with the trainer of git revision REV (a
+temporary worktree), alternating with this tree, and the ratio is printed: how a change moved the training speed.
 
     python benchmarks/bench_train_seeds.py [--policy sg_dqn] [--scenario simple] [--episodes 200]
                                            [--seeds-counts 1 2 4 6]
     python benchmarks/bench_train_seeds.py --processes 2  # S > 1 as concurrent groups, one per core
     python benchmarks/bench_train_seeds.py --updates      # one minibatch update alone, per S, interleaved
+    python benchmarks/bench_train_seeds.py --policy mp_rgl --seeds-counts 6 --episodes 20 --against HEAD~1
 """
 from __future__ import annotations
 
@@ -18,6 +20,7 @@ import os
 import platform
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -80,13 +83,13 @@ def bench_updates(S: int, scenario: str) -> float:
     return _child_result(out.returncode, out.stdout, out.stderr, f"S={S}")["update_ms"]
 
 
-def _child(seeds: list[int], scenario: str, episodes: int, policy: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", CHILD, str(REPO), scenario, str(episodes), json.dumps(seeds),
-                             policy], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO,
+def _child(seeds: list[int], scenario: str, episodes: int, policy: str, repo: Path = REPO) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-c", CHILD, str(repo), scenario, str(episodes), json.dumps(seeds),
+                             policy], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=repo,
                             env=dict(os.environ, OMP_NUM_THREADS="1"))
 
 
-def run(S: int, scenario: str, episodes: int, policy: str, processes: int = 1) -> dict:
+def run(S: int, scenario: str, episodes: int, policy: str, processes: int = 1, repo: Path = REPO) -> dict:
     """Train the first S paper seeds, split over `processes` concurrent processes (seed groups as even as
     possible, consecutive seeds together as `sweep --seeds-per-group` makes them). With one process total_s is
     its training time; with several it is the wall time from their launch until the last one ends, so it also
@@ -94,7 +97,7 @@ def run(S: int, scenario: str, episodes: int, policy: str, processes: int = 1) -
     seeds, size = PAPER_SEEDS[:S], -(-S // processes)
     groups = [seeds[i:i + size] for i in range(0, S, size)]
     t0 = time.perf_counter()
-    children = [_child(g, scenario, episodes, policy) for g in groups]
+    children = [_child(g, scenario, episodes, policy, repo) for g in groups]
     results = []
     for g, child in zip(groups, children):
         stdout, stderr = child.communicate()
@@ -119,7 +122,12 @@ def main() -> None:
                              "`sweep --seeds-per-group` does; S = 1 always runs alone); default 1")
     parser.add_argument("--updates", action="store_true",
                         help="time one minibatch update (batch 100 per seed) instead, 3 interleaved rounds, median")
+    parser.add_argument("--against", default=None, metavar="REV",
+                        help="also train each S with git revision REV's trainer (a temporary worktree), alternating "
+                             "with this tree, and print the time ratio")
     args = parser.parse_args()
+    if args.against is not None:
+        return compare_revision(args)
     if args.processes < 1 or args.processes > (os.cpu_count() or 1):
         parser.error(f"--processes must be 1..{os.cpu_count()} (one single-threaded process per core)")
     if args.updates:
@@ -155,6 +163,28 @@ def main() -> None:
         for S, t, per_seed in rows:
             print(f"| {S} | {t['total_s']:.1f} | {t['total_s'] / one['total_s']:.2f}x | {per_seed:.1f} | "
                   f"{per_seed * S:.1f} | {t['collect_s']:.1f} | {t['update_s']:.1f} |")
+
+
+def compare_revision(args: argparse.Namespace) -> None:
+    """Each S trained by REV's trainer and by this tree's, one after the other, the same episodes and seeds."""
+    print(f"machine: {platform.machine()} {platform.processor() or ''} cpus={os.cpu_count()}; {args.policy}, "
+          f"{args.scenario}, first {args.episodes} episodes per seed, one process, 1 thread; {args.against} "
+          "against this tree", flush=True)
+    with tempfile.TemporaryDirectory() as tmp:
+        rev = Path(tmp) / "rev"
+        made = subprocess.run(["git", "worktree", "add", "--detach", str(rev), args.against], cwd=REPO,
+                              capture_output=True, text=True)
+        if made.returncode != 0:
+            raise SystemExit(f"git worktree add {args.against} failed: {made.stderr.strip()}")
+        try:
+            print(f"| seeds S | {args.against} (s) | this tree (s) | this tree's speed-up |")
+            print("|---|---|---|---|")
+            for S in args.seeds_counts:
+                before = run(S, args.scenario, args.episodes, args.policy, repo=rev)["total_s"]
+                after = run(S, args.scenario, args.episodes, args.policy)["total_s"]
+                print(f"| {S} | {before:.1f} | {after:.1f} | {before / after:.2f}x |", flush=True)
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(rev)], cwd=REPO, capture_output=True)
 
 
 if __name__ == "__main__":

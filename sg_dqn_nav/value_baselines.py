@@ -195,10 +195,15 @@ class LMSARLValue(nn.Module):
 # MP-RGL-Onestep
 # ---------------------------------------------------------------------------------------------------
 def _seed_matmul(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
-    """x @ weight for a plain (E, F) weight, or seed s's (S, E, F)[s] applied to x[s] for a stack."""
+    """x @ weight for a plain (E, F) weight, or seed s's (S, E, F)[s] applied to x[s] (S, ..., E) for a stack.
+
+    A stack is one (S, rows, E) @ (S, E, F) product over all of a seed's rows. Broadcasting the weight over the
+    batch instead (x @ weight[:, None, ...]) makes torch copy it once per state and multiply 11 x 32 blocks one
+    by one: that was a third of an MP-RGL training's time (docs/results.md)."""
     if weight.dim() == 2:
         return x @ weight
-    return x @ weight.view(weight.shape[0], *([1] * (x.dim() - 3)), *weight.shape[1:])
+    S = weight.shape[0]
+    return torch.bmm(x.reshape(S, -1, x.shape[-1]), weight).reshape(*x.shape[:-1], weight.shape[-1])
 
 
 class RGLGraph(nn.Module):

@@ -235,3 +235,30 @@ def test_batched_validation_decides_in_chunks_as_in_one_call(policy, checkpoints
     whole = selection.make_batch_policy(net.lookahead, net.actions_goal_frame)(robot, humans)
     assert calls[-1] == 37
     np.testing.assert_array_equal(chunked, whole)
+
+
+@pytest.mark.parametrize("net_class", [LMSARLValue, MPRGLValue, MPRGLPredictor])
+def test_a_seed_stack_computes_each_seed_as_its_own_network(net_class):
+    """Three seeds' networks stacked (as `train --seeds` trains them) give, per seed, what that seed's plain
+    network gives on the same states, to float rounding."""
+    from sg_dqn_nav.model import unstack_seed
+
+    cfg = ValueModelConfig(policy="lm_sarl" if net_class is LMSARLValue else "mp_rgl")
+    torch.manual_seed(3)
+    stack = net_class(cfg, seeds=3)
+    with torch.no_grad():  # distinct weights per seed (a fresh stack starts from copies of one initialisation)
+        for p in stack.parameters():
+            p.add_(0.1 * torch.randn_like(p))
+    rng = np.random.default_rng(4)
+    worlds = [random_world_state(rng, 5) for _ in range(3 * 7)]
+    rg, hg = to_goal_frame(torch.tensor(np.stack([w[0] for w in worlds]), dtype=torch.float32),
+                           torch.tensor(np.stack([w[1] for w in worlds]), dtype=torch.float32))
+    robot, humans = rg.view(3, 7, 9), hg.view(3, 7, 5, 5)
+    mask = torch.ones(3, 7, 5, dtype=torch.bool)
+    mask[1, 2, 3:] = False
+    with torch.no_grad():
+        stacked_out = stack(robot, humans, mask)
+        for s in range(3):
+            alone = net_class(cfg)
+            alone.load_state_dict(unstack_seed(stack, s))
+            torch.testing.assert_close(stacked_out[s], alone(robot[s], humans[s], mask[s]), rtol=1e-5, atol=1e-5)
