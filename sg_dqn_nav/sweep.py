@@ -98,9 +98,20 @@ def train_group_task(out: str, policy: str, scenario: str, seeds: list[int], cfg
     resumed = any((o / "train_state.pt").exists() for o in outs)
     train_seeds(cfg, seeds, outs, resume=True, progress=False)
     result = {"spec": want, "wall_time_s": time.perf_counter() - t0, "resumed": resumed,
-              "seed_dirs": [str(o) for o in outs]}
+              "seed_dirs": [str(o) for o in outs],
+              "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_")}  # see slow_worker_note
     done_marker.write_text(json.dumps(result, indent=1))
     return {"skipped": False, **result}
+
+
+def slow_worker_note(result: dict) -> str | None:
+    """A warning for the sweep's log when a group trained on a worker with ``MALLOC_TRIM_THRESHOLD_`` set (an
+    external cluster's worker started with Dask's default): that training ran 1.2-1.7x slower than it could."""
+    value = result.get("malloc_trim_threshold")
+    if value is None:
+        return None
+    return (f"note: this group trained on a worker with MALLOC_TRIM_THRESHOLD_={value} (Dask's default), which "
+            "makes training 1.2-1.7x slower; start the cluster's workers without it (docs/design.md, Sweeps)")
 
 
 def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, seed: int, test_cases: int,
@@ -255,6 +266,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
                     run["status"] = "trained"
                     run["train_wall_time_s"] = result.get("wall_time_s")
                 log(f"trained {policy}/{scenario} seeds {seed}: {result.get('wall_time_s', 0):.1f} s{skipped}")
+                note = slow_worker_note(result)
+                if note is not None:
+                    log(note)
             else:
                 run = manifest["runs"][f"{policy}/{scenario}/{seed}"]
                 run.update(status="done", eval_wall_time_s=result["wall_time_s"], model=result["model"],

@@ -51,6 +51,19 @@ def test_a_tiny_sweep_trains_evaluates_and_writes_the_manifest(tiny_sweep):
     assert any(line.startswith("| sg_dqn | 2 |") and "+-" in line for line in lines)
 
 
+def test_a_worker_with_dasks_malloc_setting_is_named_in_the_log(tiny_sweep, monkeypatch):
+    """The local cluster's workers train without MALLOC_TRIM_THRESHOLD_ (no note in the tiny sweep's log); a
+    group trained where it is set (an external cluster's worker) gets a note saying what it cost."""
+    from sg_dqn_nav.sweep import slow_worker_note
+
+    out, proc = tiny_sweep
+    marker = json.loads((out / "sg_dqn_simple" / "train_done.json").read_text())
+    assert marker["malloc_trim_threshold"] is None and "MALLOC_TRIM_THRESHOLD_" not in proc.stdout
+    assert slow_worker_note(marker) is None
+    note = slow_worker_note(dict(marker, malloc_trim_threshold="65536"))
+    assert "MALLOC_TRIM_THRESHOLD_=65536" in note and "slower" in note
+
+
 def test_rerunning_the_sweep_does_no_training(tiny_sweep):
     out, first = tiny_sweep
     assert first.returncode == 0
