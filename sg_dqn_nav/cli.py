@@ -111,12 +111,14 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_se
         if not rows:
             print("(no evaluated seed yet)")
         if per_seed and rows:
-            print(f"{scenario} scenario, each seed")
-            print("| Method | seed | model | " + " | ".join(c[0] for c in cols) + " |")
-            print("|" + "---|" * (len(cols) + 3))
-            for name, seed, model, metrics in seed_rows(manifest, scenario):
+            print(f"{scenario} scenario, each seed (val: the selection's validation cases, where known)")
+            print("| Method | seed | model | val Success / Avg. Return | " + " | ".join(c[0] for c in cols) + " |")
+            print("|" + "---|" * (len(cols) + 4))
+            for name, seed, model, val, metrics in seed_rows(manifest, scenario):
                 cells = [f"{metrics[k]:.{d}f}" for _, k, d in cols]
-                print(f"| {name} | {'-' if seed is None else seed} | {model or '-'} | " + " | ".join(cells) + " |")
+                chosen_on = f"{val['success']:.3f} / {val['avg_return']:.3f}" if val and "success" in val else "-"
+                print(f"| {name} | {'-' if seed is None else seed} | {model or '-'} | {chosen_on} | "
+                      + " | ".join(cells) + " |")
 
 
 def _cmd_seed_tables(args: argparse.Namespace) -> int:

@@ -272,7 +272,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
             else:
                 run = manifest["runs"][f"{policy}/{scenario}/{seed}"]
                 run.update(status="done", eval_wall_time_s=result["wall_time_s"], model=result["model"],
-                           selected_episode=result["episode"], test_metrics=result["test"],
+                           selected_episode=result["episode"], val=result.get("val"), test_metrics=result["test"],
                            result=str(Path(run["folder"]) / "test_metrics.json"))
                 m = result["test"]
                 log(f"evaluated {policy}/{scenario} seed {seed} (episode {result['episode']}): success "
@@ -305,16 +305,18 @@ def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int
     return rows
 
 
-def seed_rows(manifest: dict, scenario: str) -> list[tuple[str, int | None, str | None, dict]]:
-    """Every evaluated run of ``scenario``: (policy, seed or None, model file name or None, metrics), by policy
-    (the manifest's order) and seed."""
+def seed_rows(manifest: dict, scenario: str) -> list[tuple[str, int | None, str | None, dict | None, dict]]:
+    """Every evaluated run of ``scenario``: (policy, seed or None, model file name or None, the selection's
+    validation metrics or None, test metrics), by policy (the manifest's order) and seed. The validation metrics
+    (cases 0..999, what chose the checkpoint) are what the shipped-model rule compares across seeds."""
     rows = []
     for policy in manifest["spec"]["policies"]:
         runs = [r for r in manifest["runs"].values()
                 if r["policy"] == policy and r["scenario"] == scenario and r.get("test_metrics")]
         for r in sorted(runs, key=lambda r: (r.get("seed") is None, r.get("seed") or 0)):
             model = Path(str(r["model"]).split(" ")[0]).name if r.get("model") else None
-            rows.append((policy, r.get("seed"), model, r["test_metrics"]))
+            val = r.get("val") if isinstance(r.get("val"), dict) else None
+            rows.append((policy, r.get("seed"), model, val, r["test_metrics"]))
     return rows
 
 
@@ -340,7 +342,7 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
         if any(Path(r["file"]).resolve() == Path(path).resolve() for r in runs.values()):
             raise ValueError(f"{path} is given twice: each seed's result counts once in a mean")
         runs[str(i)] = {"policy": key[0], "scenario": key[1], "seed": seed, "model": data.get("model"),
-                        "test_metrics": metrics, "file": str(path)}
+                        "val": data.get("val"), "test_metrics": metrics, "file": str(path)}
     if len(cases) != 1:
         raise ValueError(f"the files cover different cases (phase, first case, count): {sorted(cases, key=str)}")
     phase, first, count = cases.pop()

@@ -239,8 +239,12 @@ def test_a_sweeps_seed_results_read_as_result_files_and_merge_with_others(tiny_s
     per_seed = _cli("table", "--sweep", str(out), "--results", str(orca), "--per-seed")
     assert per_seed.returncode == 0, per_seed.stderr
     seed_lines = per_seed.stdout.split("simple scenario, each seed")[1].splitlines()
-    assert [line.split(" | ")[1] for line in seed_lines if line.startswith("| sg_dqn |")] == ["7", "17"]
-    assert any(line.startswith("| orca | - | - | 0.800 |") for line in seed_lines)
+    sg_lines = [line.split(" | ") for line in seed_lines if line.startswith("| sg_dqn |")]
+    assert [cells[1] for cells in sg_lines] == ["7", "17"]
+    for cells in sg_lines:  # the validation score that chose the seed's checkpoint, from its result file
+        seed_file = json.loads((out / "sg_dqn_simple" / f"seed_{cells[1]}" / "test_metrics.json").read_text())
+        assert cells[3] == f"{seed_file['val']['success']:.3f} / {seed_file['val']['avg_return']:.3f}"
+    assert any(line.startswith("| orca | - | - | - | 0.800 |") for line in seed_lines)
     twice = _cli("table", "--sweep", str(out), "--results", str(files[0]))
     assert twice.returncode == 2 and "is given twice" in twice.stderr and "Traceback" not in twice.stderr
     other_cases = _cli("table", "--sweep", str(out), "--results", str(_evaluate_json(tmp_path / "o.json", "orca",
