@@ -116,7 +116,8 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_se
             print("|" + "---|" * (len(cols) + 4))
             for name, seed, model, val, metrics in seed_rows(manifest, scenario):
                 cells = [f"{metrics[k]:.{d}f}" for _, k, d in cols]
-                chosen_on = f"{val['success']:.3f} / {val['avg_return']:.3f}" if val and "success" in val else "-"
+                known = val and all(isinstance(val.get(k), (int, float)) for k in ("success", "avg_return"))
+                chosen_on = f"{val['success']:.3f} / {val['avg_return']:.3f}" if known else "-"
                 print(f"| {name} | {'-' if seed is None else seed} | {model or '-'} | {chosen_on} | "
                       + " | ".join(cells) + " |")
 
