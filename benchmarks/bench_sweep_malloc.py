@@ -11,7 +11,6 @@ task, with the variable and without, alternating, and prints wall, user and kern
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import subprocess
@@ -20,6 +19,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "benchmarks"))
+from bench_train_seeds import _child_result  # noqa: E402
 from sg_dqn_nav.names import LEARNED_POLICIES  # noqa: E402
 
 CHILD = r"""
@@ -51,9 +52,8 @@ def run_child(args: argparse.Namespace, trim: str | None) -> dict:
     if trim is not None:
         env["MALLOC_TRIM_THRESHOLD_"] = trim
     proc = subprocess.run([sys.executable, "-c", CHILD, str(REPO), args.policy, args.scenario, str(args.episodes),
-                           str(args.seeds)], env=env, capture_output=True, text=True, check=True)
-    line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT "))
-    return json.loads(line[len("RESULT "):])
+                           str(args.seeds)], env=env, capture_output=True, text=True)
+    return _child_result(proc.returncode, proc.stdout, proc.stderr, f"MALLOC_TRIM_THRESHOLD_={trim}")
 
 
 def main() -> None:

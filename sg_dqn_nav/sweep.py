@@ -69,6 +69,14 @@ class SweepSpec:
         return policy_train_config(policy, scenario, self.seeds[0], dict(self.overrides), self.episodes)
 
 
+def write_json_atomic(path: Path, data: dict) -> None:
+    """Write ``data`` as JSON whole or not at all (a temporary file, then a rename): a sweep killed mid-write
+    leaves the previous file or none, never a truncated one that would stop the next run."""
+    partial = path.with_suffix(".tmp")
+    partial.write_text(json.dumps(data, indent=1))
+    partial.replace(path)
+
+
 def group_dir(out: Path, policy: str, scenario: str) -> Path:
     return out / f"{policy}_{scenario}"
 
@@ -100,7 +108,7 @@ def train_group_task(out: str, policy: str, scenario: str, seeds: list[int], cfg
     result = {"spec": want, "wall_time_s": time.perf_counter() - t0, "resumed": resumed,
               "seed_dirs": [str(o) for o in outs],
               "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_")}  # see slow_worker_note
-    done_marker.write_text(json.dumps(result, indent=1))
+    write_json_atomic(done_marker, result)
     return {"skipped": False, **result}
 
 
@@ -144,9 +152,7 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
                   model=str(winner.path), episode=winner.episode, val=winner.val,
                   candidates=[{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates],
                   spec=want, wall_time_s=time.perf_counter() - t0)
-    partial = result_path.with_suffix(".tmp")  # written whole or not at all: a kill mid-write is redone next time
-    partial.write_text(json.dumps(result, indent=1))
-    partial.replace(result_path)
+    write_json_atomic(result_path, result)
     return {"skipped": False, "test": metrics, **result}
 
 
@@ -234,9 +240,7 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
                 "model": None, "test_metrics": None}
 
     def save() -> None:
-        tmp = manifest_path.with_suffix(".tmp")
-        tmp.write_text(json.dumps(manifest, indent=1))
-        tmp.replace(manifest_path)
+        write_json_atomic(manifest_path, manifest)
 
     save()
     client, cluster = connect(scheduler, workers, dashboard)
