@@ -255,6 +255,19 @@ def _cmd_figures(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_curves(args: argparse.Namespace) -> int:
+    from .curves import aggregate, find_runs, plot_comparison
+
+    runs = find_runs(args.runs)
+    for (scenario, policy), curve in sorted(aggregate(runs).items()):
+        reach = (f"episodes up to {int(curve['episode'][-1])}" if curve["episode"].size
+                 else "no sampled episode common to all its seeds (not drawn)")
+        print(f"{scenario:8s} {policy:12s} seeds {' '.join(map(str, curve['seeds']))}, {reach}")
+    for path in plot_comparison(runs, args.out):
+        print(f"wrote {path}")
+    return 0
+
+
 def _cmd_select(args: argparse.Namespace) -> int:
     import shutil
 
@@ -467,6 +480,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the decision (step) of Fig. 6 (default 20, i.e. t = 5 s)")
     p.add_argument("--runs", nargs="*", default=[], help="training run folders for Fig. 4 curves")
     p.set_defaults(func=_cmd_figures)
+
+    p = sub.add_parser("curves", help="Fig. 4 for every method at once: training curves, mean over seeds, from "
+                                      "training run folders (train_log.csv or an archive's train_curve.csv)")
+    p.add_argument("runs", nargs="+", type=Path,
+                   help="run folders or folders of them (searched for config.json), e.g. results/runs")
+    p.add_argument("--out", type=Path, default=Path("docs/figures"),
+                   help="folder for fig4_training_curves_<scenario>.png (default docs/figures)")
+    p.set_defaults(func=_cmd_curves)
 
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
     p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")

@@ -91,16 +91,10 @@ def fig6_attention(frames, scenario: str, case: int, step: int, out: Path) -> Pa
 
 def training_curves(run: Path, out: Path) -> Path:
     """Fig. 4 from a training run's ``train_log.csv``."""
-    import csv
-
+    from .curves import read_train_log
     from .train import plot_training_curves
 
-    log = Path(run) / "train_log.csv"
-    if not log.exists():
-        raise FileNotFoundError(f"{log} does not exist (a `sg-dqn-nav train --out` folder holds it)")
-    with open(log) as f:
-        history = [{k: (v if k == "outcome" else float(v)) for k, v in row.items()} for row in csv.DictReader(f)]
-    made = plot_training_curves(out, history)
+    made = plot_training_curves(out, read_train_log(Path(run) / "train_log.csv"))
     target = out / f"training_curves_{Path(run).name}.png"
     made.replace(target)
     return target

@@ -390,11 +390,15 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
 
 def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     """Copy what later work needs of a sweep's evaluated seeds into ``dest/<policy>_<scenario>/seed_<N>/``:
-    config.json, val_log.json, training_curves.png, the selected checkpoint (``selected_ckpt_<episode>.pt``) and
-    ``test_metrics.json`` (the ``evaluate --json`` layout plus seed, selection and spec; no per-episode records),
-    and the manifest as ``dest/sweep_manifest.json``. Not the replay states or the other checkpoints. Returns
-    the seed folders written; rerunning overwrites them (a sweep archived again when more seeds are done)."""
+    config.json, val_log.json, training_curves.png, ``train_curve.csv`` (the 100-episode means of its
+    train_log.csv every 100 episodes, ``sg_dqn_nav.curves``), the selected checkpoint
+    (``selected_ckpt_<episode>.pt``) and ``test_metrics.json`` (the ``evaluate --json`` layout plus seed,
+    selection and spec; no per-episode records), and the manifest as ``dest/sweep_manifest.json``. Not the replay
+    states or the other checkpoints. Returns the seed folders written; rerunning overwrites them (a sweep archived
+    again when more seeds are done)."""
     import shutil
+
+    from .curves import read_train_log, training_curve, write_training_curve
 
     folder, dest = Path(folder), Path(dest)
     manifest = load_manifest(folder)
@@ -415,6 +419,8 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
         for name in ("config.json", "val_log.json", "training_curves.png"):
             if (src / name).exists():
                 shutil.copy2(src / name, target / name)
+        if (src / "train_log.csv").exists():  # the full log is ~1.3 MB a seed: its Fig. 4 means instead
+            write_training_curve(target / "train_curve.csv", training_curve(read_train_log(src / "train_log.csv")))
         for stale in target.glob("selected_ckpt_*.pt"):  # an earlier archive's choice, if the seed was re-selected
             stale.unlink()
         shutil.copy2(model, target / f"selected_{model.name}")

@@ -255,6 +255,8 @@ def test_a_sweeps_seed_results_read_as_result_files_and_merge_with_others(tiny_s
 def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_path):
     import torch
 
+    from sg_dqn_nav.curves import read_train_log, read_training_curve, training_curve
+
     out, _ = tiny_sweep
     dest = tmp_path / "archived"
     earlier = dest / "sg_dqn_simple" / "seed_7" / "selected_ckpt_999.pt"  # an earlier archive's other choice
@@ -270,10 +272,19 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
         assert {"config.json", "val_log.json", result["archived_model"]} <= {p.name for p in folder.iterdir()}
         assert not list(folder.glob("train_state.pt")) and not list(folder.glob("ckpt_*.pt"))
         assert [p.name for p in folder.glob("selected_*.pt")] == [result["archived_model"]]
+        # the full train log stays behind; its Fig. 4 means come along
+        assert not (folder / "train_log.csv").exists()
+        source_log = out / "sg_dqn_simple" / f"seed_{seed}" / "train_log.csv"
+        archived, expected = read_training_curve(folder / "train_curve.csv"), training_curve(read_train_log(source_log))
+        assert len(archived) == 1 and json.dumps(archived) == json.dumps(expected)  # (json: NaN equals NaN)
         ckpt = torch.load(folder / result["archived_model"], weights_only=False)
         source = torch.load(result["model"], weights_only=False)
         assert all(torch.equal(ckpt["q_net"][k], source["q_net"][k]) for k in source["q_net"])
     assert (dest / "sweep_manifest.json").exists()
+    curves = _cli("curves", str(dest), "--out", str(tmp_path / "fig4"))
+    assert curves.returncode == 0, curves.stderr
+    assert "simple   sg_dqn       seeds 7 17" in curves.stdout
+    assert (tmp_path / "fig4" / "fig4_training_curves_simple.png").stat().st_size > 0
     table = _cli("table", "--results", *map(str, sorted(dest.glob("*/seed_*/test_metrics.json"))))
     assert table.returncode == 0 and _table_rows(table.stdout) == _table_rows(_cli("table", "--sweep", str(out)).stdout)
 
