@@ -16,9 +16,9 @@ function (``crowd_sim_node.reward.compute_reward``, the x10 reward the planner o
   The local map's cells hold their channels at ``3 * cell + channel`` (CrowdNav); the SG-DQN code's
   ``2 * cell`` overwrote neighbouring cells (a bug we do not copy).
 - **MP-RGL-Onestep** (``mp_rgl``, baselines.md §2): two independent relational graphs (RGL: w_r 9 -> 64 -> 32,
-  w_h 5 -> 64 -> 32, embedded-gaussian similarity softmax(X W_a X^T) computed once, 2 layers
-  H' = ReLU(A H W_l) + H); the value graph's robot row -> 32 -> 32 -> 100 -> 100 -> 1; the motion
-  predictor's human rows -> 32 -> 64 -> 5, predicting the humans' next states (trained with the same MSE as
+  w_h 5 -> 64 -> 32, embedded-gaussian similarity softmax(X W_a X^T) computed once, the value projection
+  H_0 = w_v(X) 32 -> 32 of the SG-DQN code, 2 layers H' = ReLU(A H W_l) + H); the value graph's robot row
+  -> 32 -> 32 -> 100 -> 100 -> 1; the motion predictor's human rows -> 32 -> 64 -> 5, predicting the humans' next states (trained with the same MSE as
   SG-DQN's environment model). One human prediction per state, shared by the 81 candidates.
 
 Training (``sg_dqn_nav.train``, the one loop of every learned policy): RL only, SG-DQN's schedule and reward,
@@ -75,6 +75,11 @@ class ValueModelConfig:
     rgl_embed: int = 32
     """Node features X (code: gcn.X_dim 32)."""
     rgl_layers: int = 2
+    rgl_value_projection: bool = True
+    """Propagate H_0 = w_v(X) (one 32 -> 32 ReLU layer) instead of X itself; the similarity A stays computed from
+    X. The SG-DQN code of the paper's release (@29957a2 ``graph_model.RGL``, added 2021-01-11) has it; the RGL code
+    the baseline was first built on (@0435b5f) and RGL's own do not. Checkpoints written before this option
+    existed were trained without it and load so."""
     value_dims: tuple[int, ...] = (32, 100, 100)
     """Value head on the robot row: rgl_embed -> 32 -> 100 -> 100 -> 1 (code: value_network_dims)."""
     predictor_hidden: int = 64
@@ -208,7 +213,8 @@ def _seed_matmul(x: torch.Tensor, weight: torch.Tensor) -> torch.Tensor:
 
 class RGLGraph(nn.Module):
     """RGL's relational graph: X = [w_r(robot); w_h(humans)], A = softmax(X W_a X^T) over the real nodes
-    (computed once), then ``rgl_layers`` times H <- ReLU(A H W_l) + H. Returns H (..., 1 + N, E)."""
+    (computed once), H = w_v(X) (``rgl_value_projection``; else X), then ``rgl_layers`` times
+    H <- ReLU(A H W_l) + H. Returns H (..., 1 + N, E)."""
 
     def __init__(self, cfg: ValueModelConfig, seeds: int | None = None) -> None:
         super().__init__()
@@ -220,6 +226,7 @@ class RGLGraph(nn.Module):
         w_a = torch.empty(E, E)
         nn.init.orthogonal_(w_a)  # the code: randn, then orthogonal_
         self.w_a = nn.Parameter(w_a.expand(*lead, E, E).clone())
+        self.w_v = _mlp([E, E], last_relu=True, seeds=seeds) if cfg.rgl_value_projection else None
         # The code's layer weights are plain randn (E, E).
         self.w_layers = nn.ParameterList(nn.Parameter(torch.randn(E, E).expand(*lead, E, E).clone())
                                          for _ in range(cfg.rgl_layers))
@@ -236,7 +243,7 @@ class RGLGraph(nn.Module):
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         X, A = self.similarity(robot, humans, mask)
-        H = X
+        H = X if self.w_v is None else self.w_v(X)
         for w in self.w_layers:
             H = torch.relu(_seed_matmul(A @ H, w)) + H
         return H
@@ -388,7 +395,8 @@ def load_value_checkpoint(path: str | Path, expect_scenario: str | None = None,
                          f"use --policy {policy}")
     if expect_policy is not None and policy != expect_policy:
         raise ValueError(f"{path} was trained as {policy!r}, not {expect_policy!r}: use --policy {policy}")
-    cfg = ValueModelConfig.from_dict(data["model_config"])
+    # A checkpoint from before the value projection was an option was trained without it.
+    cfg = ValueModelConfig.from_dict({"rgl_value_projection": False, **data["model_config"]})
     value_net = value_network(cfg)
     predictor = MPRGLPredictor(cfg) if policy == "mp_rgl" else None
     try:

@@ -116,6 +116,45 @@ def test_value_checkpoints_hold_the_networks_they_were_saved_with(checkpoints):
     assert ck.meta["train_info"]["policy"] == "mp_rgl"
 
 
+def test_the_rgl_value_projection_is_an_option_and_older_checkpoints_load_without_it(tmp_path):
+    from sg_dqn_nav.value_baselines import RGLGraph, save_value_checkpoint
+
+    with_projection = ValueModelConfig(policy="mp_rgl")
+    assert with_projection.rgl_value_projection  # the default: the SG-DQN code of the paper's release
+    without = ValueModelConfig(policy="mp_rgl", rgl_value_projection=False)
+    graph, plain = RGLGraph(with_projection), RGLGraph(without)
+    assert plain.w_v is None and {k for k in graph.state_dict()} - {k for k in plain.state_dict()} == {
+        "w_v.0.weight", "w_v.0.bias"}
+    plain.load_state_dict({k: v for k, v in graph.state_dict().items() if not k.startswith("w_v.")})
+    robot, humans = random_world_state(np.random.default_rng(5), 4)
+    rg, hg = to_goal_frame(torch.tensor(robot[None], dtype=torch.float32), torch.tensor(humans[None], dtype=torch.float32))
+    mask = torch.ones(1, 4, dtype=torch.bool)
+    with torch.no_grad():
+        X, _ = graph.similarity(rg, hg, mask)
+        # w_v is applied to what propagates: the same weights with and without it give other node features
+        assert not torch.allclose(graph(rg, hg, mask), plain(rg, hg, mask))
+        # ... and w_v = identity on ReLU features (X >= 0) gives the plain graph back
+        graph.w_v[0].weight.copy_(torch.eye(X.shape[-1]))
+        graph.w_v[0].bias.zero_()
+        torch.testing.assert_close(graph(rg, hg, mask), plain(rg, hg, mask))
+
+    # a checkpoint written before the option existed (no key in its model config) was trained without it
+    value, predictor = MPRGLValue(without), MPRGLPredictor(without)
+    path = save_value_checkpoint(tmp_path / "old.pt", value, predictor, SIM)
+    data = torch.load(path, weights_only=False)
+    del data["model_config"]["rgl_value_projection"]
+    torch.save(data, path)
+    old = load_value_checkpoint(path, expect_policy="mp_rgl")
+    assert old.model_config.rgl_value_projection is False and old.value_net.graph.w_v is None
+    new = load_value_checkpoint(save_value_checkpoint(tmp_path / "new.pt", MPRGLValue(), MPRGLPredictor(), SIM))
+    assert new.model_config.rgl_value_projection and new.predictor.graph.w_v is not None
+    from sg_dqn_nav.sgdqn import shipped_model
+
+    for scenario in ("simple", "complex"):  # the shipped seed-7 models predate it
+        shipped = load_value_checkpoint(shipped_model(scenario, "mp_rgl"), scenario, "mp_rgl")
+        assert shipped.model_config.rgl_value_projection is False
+
+
 def test_local_map_on_a_hand_built_crowd():
     humans = torch.tensor([[
         [0.0, 0.0, 1.0, 0.0, 0.3],    # 0: walks along +x, so its frame is the input frame
