@@ -250,11 +250,11 @@ class SeedGroupTrainer:
     # ------------------------------------------------------------------------------- the loop
     def run(self, resume: bool, prefill) -> list[Path]:
         cfg = self.cfg
-        if not (resume and self.restore()):
-            if prefill is not None:
-                prefill(self.memory)
+        restored = resume and self.restore()
+        if not restored and prefill is not None:
+            prefill(self.memory)
         self.write_configs()
-        if self.episodes_done == 0:
+        if not restored:  # (a state saved at episode 0 was saved by this validation: not again)
             self.validate_and_checkpoint()  # the untrained networks, episode 0 (reference code does the same)
         while self.episodes_done < cfg.episodes:
             # A round ends at the next validation point, target copy or the end, so both happen at exact counts.

@@ -141,6 +141,34 @@ def test_a_group_resumes_exactly(tmp_path):
         train_seeds(cfg6, [7, 17], split, resume=True, progress=False)
 
 
+def test_a_run_stopped_before_its_first_episode_resumes_exactly_and_validates_episode_0_once(tmp_path, monkeypatch):
+    from sg_dqn_nav.train import SeedGroupTrainer
+
+    cfg = TrainConfig(**dict(SMALL, episodes=3))
+    straight = [tmp_path / "straight" / "a", tmp_path / "straight" / "b"]
+    train_seeds(cfg, [7, 17], straight, progress=False)
+
+    class Stopped(Exception):
+        pass
+
+    def stop(self, n):
+        raise Stopped  # as a kill right after the episode-0 validation wrote its train state
+
+    split = [tmp_path / "split" / "a", tmp_path / "split" / "b"]
+    with monkeypatch.context() as m:
+        m.setattr(SeedGroupTrainer, "collect_round", stop)
+        with pytest.raises(Stopped):
+            train_seeds(cfg, [7, 17], split, progress=False)
+    assert all(_state(out)["episodes_done"] == 0 for out in split)
+    train_seeds(cfg, [7, 17], split, resume=True, progress=False)
+    for a, b in zip(straight, split):
+        assert [v["episode"] for v in json.loads((b / "val_log.json").read_text())] == [0, 3]
+        assert json.loads((a / "val_log.json").read_text()) == json.loads((b / "val_log.json").read_text())
+        wa = torch.load(a / "last.pt", weights_only=False)["q_net"]
+        wb = torch.load(b / "last.pt", weights_only=False)["q_net"]
+        assert all(torch.equal(wa[k], wb[k]) for k in wa)
+
+
 def test_dueling_dqn_trains_at_depth_0_through_the_same_trainer(tmp_path):
     cfg = TrainConfig(**dict(SMALL, episodes=2, val_interval=2, policy="dueling_dqn", planning_depth=0))
     best = train(cfg, tmp_path, progress=False)
