@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .names import TABLE_POLICIES
+from .names import METHOD_LABELS, TABLE_POLICIES
 
 #: The columns of ``train_curve.csv``: the episode, how many episodes the window holds, then running means.
 CURVE_COLUMNS = ("episode", "window", "success", "collision", "timeout", "total_reward", "avg_return",
@@ -35,10 +35,6 @@ CURVE_COLUMNS = ("episode", "window", "success", "collision", "timeout", "total_
 #: Fig. 4's panels, top to bottom (column, axis label).
 FIG4_PANELS = (("total_reward", "total reward"), ("avg_return", "average return"),
                ("nav_time", "navigation time (s)"), ("discomfort", "discomfort rate"))
-
-#: How the figure names the methods (the paper's names).
-METHOD_LABELS = {"orca": "ORCA", "lm_sarl": "LM-SARL", "mp_rgl": "MP-RGL-Onestep", "dueling_dqn": "dueling DQN",
-                 "sg_dqn": "SG-DQN"}
 
 #: One colour per method, the same in both scenarios' figures.
 METHOD_COLORS = {"orca": "tab:gray", "lm_sarl": "tab:blue", "mp_rgl": "tab:orange", "dueling_dqn": "tab:green",

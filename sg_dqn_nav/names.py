@@ -12,3 +12,7 @@ TABLE_POLICIES = ("orca", "lm_sarl", "mp_rgl", "dueling_dqn", "sg_dqn")
 
 #: Every policy ``evaluate``, ``table`` and the planner node accept: the learned ones and ORCA.
 POLICY_NAMES = LEARNED_POLICIES + ("orca",)
+
+#: How figures name the methods (the paper's names).
+METHOD_LABELS = {"orca": "ORCA", "lm_sarl": "LM-SARL", "mp_rgl": "MP-RGL-Onestep", "dueling_dqn": "dueling DQN",
+                 "sg_dqn": "SG-DQN"}
