@@ -40,6 +40,8 @@ def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .names import METHOD_LABELS
+
     cfg = SimConfig.for_scenario(scenario)
     fig, axes = plt.subplots(1, len(episodes), figsize=(5 * len(episodes), 5.8), squeeze=False)
     axes = axes[0]
@@ -62,7 +64,7 @@ def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp
                 ax.annotate(label, humans[t, i], ha="center", va="center", fontsize=6, color=colors[i])
         ax.plot(*frames.states[0].robot[5:7], marker="*", color="red", ms=14)
         end = len(frames.states) - 1
-        ax.set_title(f"{name}: {frames.outcome} at {end * cfg.time_step:.2f} s", fontsize=10)
+        ax.set_title(f"{METHOD_LABELS.get(name, name)}: {frames.outcome} at {end * cfg.time_step:.2f} s", fontsize=10)
         ax.set_xlim(-lim, lim)
         ax.set_ylim(-lim, lim)
         ax.set_aspect("equal")
@@ -71,7 +73,7 @@ def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp
     fig.suptitle(f"{scenario} scenario, test case {case}: positions every {stamp_every_s:g} s (numbers: time, s)")
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     path = out / f"fig5_trajectories_{scenario}_case{case}.png"
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")  # (tight_layout alone clipped the x labels)
     plt.close(fig)
     return path
 
