@@ -5,7 +5,7 @@ discomfort, epsilon; ``sg_dqn_nav.train``). Fig. 4 plots, per scenario, "the tot
 navigation time and discomfort rate per episode, averaged over the last 100 episodes". Here:
 
 - :func:`training_curve` turns a run's episode rows into those 100-episode running means, sampled every 100
-  episodes (101 rows for 10,000 episodes): what ``sg-dqn-nav archive`` commits as ``train_curve.csv``, since
+  episodes (100 rows for 10,000 episodes): what ``sg-dqn-nav archive`` commits as ``train_curve.csv``, since
   the full log (about 1.3 MB a seed) is not committed.
 - :func:`find_runs` collects run folders (any folder with a ``config.json`` of ``sg-dqn-nav train`` and a
   ``train_log.csv`` or ``train_curve.csv``) and refuses a (policy, scenario, seed) given twice.
@@ -71,7 +71,8 @@ def training_curve(history: list[dict], every: int = 100, window: int = 100) -> 
     outcome = np.array([h["outcome"] for h in history])
     count = windowed_sum(np.ones(n))
     success = outcome == "success"
-    means = {name: windowed_sum((outcome == name).astype(float)) / count for name in ("success", "collision", "timeout")}
+    means = {name: windowed_sum((outcome == name).astype(float)) / count
+             for name in ("success", "collision", "timeout")}
     for name in ("total_reward", "avg_return", "discomfort", "epsilon"):
         means[name] = windowed_sum(np.array([h[name] for h in history], float)) / count
     successes = windowed_sum(success.astype(float))

@@ -18,8 +18,9 @@ function (``crowd_sim_node.reward.compute_reward``, the x10 reward the planner o
 - **MP-RGL-Onestep** (``mp_rgl``, baselines.md §2): two independent relational graphs (RGL: w_r 9 -> 64 -> 32,
   w_h 5 -> 64 -> 32, embedded-gaussian similarity softmax(X W_a X^T) computed once, the value projection
   H_0 = w_v(X) 32 -> 32 of the SG-DQN code, 2 layers H' = ReLU(A H W_l) + H); the value graph's robot row
-  -> 32 -> 32 -> 100 -> 100 -> 1; the motion predictor's human rows -> 32 -> 64 -> 5, predicting the humans' next states (trained with the same MSE as
-  SG-DQN's environment model). One human prediction per state, shared by the 81 candidates.
+  -> 32 -> 32 -> 100 -> 100 -> 1; the motion predictor's human rows -> 32 -> 64 -> 5, predicting the humans'
+  next states (trained with the same MSE as SG-DQN's environment model). One human prediction per state, shared
+  by the 81 candidates.
 
 Training (``sg_dqn_nav.train``, the one loop of every learned policy): RL only, SG-DQN's schedule and reward,
 TD(0) y = r + gamma_bar (1 - done) V_target(s'), MSE, Adam 5e-4, target copy every 500 episodes; for MP-RGL the

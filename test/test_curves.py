@@ -102,8 +102,8 @@ def test_aggregate_averages_seeds_on_the_episodes_all_of_them_reached(tmp_path):
     curves = aggregate(find_runs([tmp_path]))
     assert curves[("complex", "mp_rgl")]["seeds"] == [7, 17]
     assert curves[("complex", "mp_rgl")]["episode"].size == 0
-    proc = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "curves", str(tmp_path), "--out", str(tmp_path / "f")],
-                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "curves", str(tmp_path), "--out",
+                           str(tmp_path / "f")], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and "no sampled episode common to all its seeds" in proc.stdout, proc.stderr
     # ... with every=1 they share episodes 1..5, and seed 17 is seed 7 plus 1 in total reward
     from sg_dqn_nav.curves import RunCurve

@@ -127,7 +127,8 @@ def test_the_rgl_value_projection_is_an_option_and_older_checkpoints_load_withou
         "w_v.0.weight", "w_v.0.bias"}
     plain.load_state_dict({k: v for k, v in graph.state_dict().items() if not k.startswith("w_v.")})
     robot, humans = random_world_state(np.random.default_rng(5), 4)
-    rg, hg = to_goal_frame(torch.tensor(robot[None], dtype=torch.float32), torch.tensor(humans[None], dtype=torch.float32))
+    rg, hg = to_goal_frame(torch.tensor(robot[None], dtype=torch.float32),
+                           torch.tensor(humans[None], dtype=torch.float32))
     mask = torch.ones(1, 4, dtype=torch.bool)
     with torch.no_grad():
         X, _ = graph.similarity(rg, hg, mask)
