@@ -50,6 +50,23 @@ def read_train_log(path: str | Path) -> list[dict]:
         return [{k: (v if k == "outcome" else float(v)) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
+def running_mean(x, window: int = 100) -> np.ndarray:
+    """The mean of each element and the ``window - 1`` before it (fewer at the start), (n,)."""
+    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
+    end = np.arange(1, len(c))
+    return (c[end] - c[np.maximum(0, end - window)]) / np.minimum(end, window)
+
+
+def running_nav_time(history: list[dict], window: int = 100) -> np.ndarray:
+    """Per episode, the mean time of the successful episodes among it and the ``window - 1`` before it (NaN where
+    there is none), (n,): Fig. 4's navigation time."""
+    success = np.array([h["outcome"] == "success" for h in history], float)
+    times = np.array([h["time"] for h in history], float)
+    rate = running_mean(success, window)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(rate > 0, running_mean(success * times, window) / rate, np.nan)
+
+
 def training_curve(history: list[dict], every: int = 100, window: int = 100) -> list[dict]:
     """Running means over the last ``window`` episodes at every ``every``-th episode of ``history`` (episode
     rows in order, as :func:`read_train_log` gives them); the last episode too if it is not a multiple.
@@ -62,26 +79,14 @@ def training_curve(history: list[dict], every: int = 100, window: int = 100) -> 
     n = len(history)
     if n == 0:
         return []
-
-    def windowed_sum(x: np.ndarray) -> np.ndarray:
-        c = np.concatenate([[0.0], np.cumsum(x)])
-        end = np.arange(1, n + 1)
-        return c[end] - c[np.maximum(0, end - window)]
-
-    outcome = np.array([h["outcome"] for h in history])
-    count = windowed_sum(np.ones(n))
-    success = outcome == "success"
-    means = {name: windowed_sum((outcome == name).astype(float)) / count
-             for name in ("success", "collision", "timeout")}
+    outcome = [h["outcome"] for h in history]
+    means = {name: running_mean([o == name for o in outcome], window) for name in ("success", "collision", "timeout")}
     for name in ("total_reward", "avg_return", "discomfort", "epsilon"):
-        means[name] = windowed_sum(np.array([h[name] for h in history], float)) / count
-    successes = windowed_sum(success.astype(float))
-    nav_sum = windowed_sum(np.where(success, np.array([h["time"] for h in history], float), 0.0))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        means["nav_time"] = np.where(successes > 0, nav_sum / np.maximum(successes, 1.0), np.nan)
-    episodes = np.array([int(h["episode"]) for h in history])
+        means[name] = running_mean([h[name] for h in history], window)
+    means["nav_time"] = running_nav_time(history, window)
+    episodes = [int(h["episode"]) for h in history]
     rows = [i for i in range(n) if episodes[i] % every == 0 or i == n - 1]
-    return [{"episode": int(episodes[i]), "window": int(count[i]),
+    return [{"episode": episodes[i], "window": min(i + 1, window),
              **{name: float(means[name][i]) for name in CURVE_COLUMNS[2:]}} for i in rows]
 
 

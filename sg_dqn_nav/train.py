@@ -473,12 +473,6 @@ def write_logs(out: Path, history: list[dict], val_history: list[dict]) -> None:
         plot_training_curves(out, history)
 
 
-def running_mean(x: np.ndarray, window: int = 100) -> np.ndarray:
-    c = np.cumsum(np.insert(np.asarray(x, float), 0, 0.0))
-    n = np.minimum(np.arange(1, len(x) + 1), window)
-    return (c[1:] - c[np.maximum(0, np.arange(1, len(x) + 1) - window)]) / n
-
-
 def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
     """The paper's Fig. 4: 100-episode running means of total reward, average return, navigation
     time (successful episodes) and discomfort frequency."""
@@ -489,14 +483,12 @@ def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .curves import running_mean, running_nav_time
+
     ep = np.array([h["episode"] for h in history])
-    success = np.array([h["outcome"] == "success" for h in history])
-    nav = np.array([h["time"] if h["outcome"] == "success" else np.nan for h in history])
-    nav_mean = np.array([np.nanmean(nav[max(0, i - 99): i + 1]) if success[max(0, i - 99): i + 1].any() else np.nan
-                         for i in range(len(nav))])
     panels = [("total reward", running_mean([h["total_reward"] for h in history])),
               ("average return", running_mean([h["avg_return"] for h in history])),
-              ("navigation time (s)", nav_mean),
+              ("navigation time (s)", running_nav_time(history)),
               ("discomfort frequency", running_mean([h["discomfort"] for h in history]))]
     fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
     for ax, (title, y) in zip(axes, panels):
