@@ -225,7 +225,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                      seeds_per_group=args.seeds_per_group)
     try:
         run_sweep(spec, args.out, scheduler=args.scheduler, workers=args.workers, dashboard=args.dashboard,
-                  log=lambda msg: print(msg, flush=True))
+                  log=lambda msg: print(msg, flush=True), archived=args.archived)
     except OSError as exc:  # an unreachable --scheduler
         print(f"sg-dqn-nav sweep: error: {exc}", file=sys.stderr)
         return 1
@@ -445,6 +445,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--select-top", type=_positive_int, default=8, help="candidates `select` re-validates (default 8)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="TrainConfig override; repeatable")
     p.add_argument("--out", required=True, type=Path, help="sweep folder: manifest.json and one folder per group")
+    p.add_argument("--archived", type=Path, default=None, metavar="DIR",
+                   help="this sweep's committed `archive --to DIR` folder: its seeds count as done (same settings "
+                        "checked) and are not trained again, e.g. on a new machine where the sweep folder is gone")
     p.add_argument("--scheduler", default=None, metavar="ADDR",
                    help="join this Dask scheduler (e.g. tcp://127.0.0.1:8786) instead of starting a local cluster")
     p.add_argument("--workers", type=_positive_int, default=None,

@@ -5,7 +5,9 @@ Every (policy, scenario) group is one Dask task that trains all its seeds in one
 the six seeds of one group can use two workers); when a group's seeds are trained, each seed's model is chosen with
 ``select`` (validation cases only) and evaluated on test cases 0..N-1 as further tasks. ``SWEEP/manifest.json``
 records every run (config, status, wall time, result paths, metrics). Rerunning the same command skips the
-finished work and resumes interrupted training exactly (each seed's ``train_state.pt``).
+finished work and resumes interrupted training exactly (each seed's ``train_state.pt``). On another machine,
+where the sweep folder is gone but its evaluated seeds were committed with ``archive``, ``--archived DIR``
+counts those seeds as done (checked against this sweep's config) and trains only the rest.
 
 The default cluster is local: ``LocalCluster(host="127.0.0.1")``, one single-threaded worker process per
 core, every port on loopback, no dashboard unless asked (then on loopback too). ``--scheduler ADDR`` joins an
@@ -172,6 +174,30 @@ def read_seed_result(path: str | Path) -> dict:
     return data
 
 
+def archived_seed(archived: Path, policy: str, scenario: str, seed: int, train_config: dict,
+                  spec: SweepSpec) -> dict | None:
+    """The manifest fields of a seed that ``archive`` committed under ``archived`` (None if it is not there).
+    Raises ValueError if it was trained or selected differently from what this sweep asks for: its results
+    would not be this sweep's seeds."""
+    folder = archived / f"{policy}_{scenario}" / f"seed_{seed}"
+    if not (folder / "test_metrics.json").exists():
+        return None
+    result = read_seed_result(folder / "test_metrics.json")
+    trained = json.loads((folder / "config.json").read_text())["train"]
+    # Keys only one side has are options added (or removed) since that run; every shared key must agree.
+    differ = sorted(k for k in train_config.keys() & trained.keys() if train_config[k] != trained[k])
+    asked = {"test_cases": spec.test_cases, "select_val_cases": spec.select_val_cases, "select_top": spec.select_top}
+    differ += sorted(k for k, v in asked.items() if result.get("spec", {}).get(k) != v)
+    if differ:
+        raise ValueError(f"{folder} was trained or selected with other settings than this sweep's ({', '.join(differ)}"
+                         f"); leave out --archived or give the same settings")
+    model = folder / result["archived_model"]
+    if not model.exists():
+        raise FileNotFoundError(f"{model}: the archived checkpoint of {policy}/{scenario} seed {seed} is missing")
+    return {"status": "done", "archived": str(folder), "model": str(model), "selected_episode": result["episode"],
+            "val": result.get("val"), "test_metrics": _metrics_of(result), "result": str(folder / "test_metrics.json")}
+
+
 def _metrics_of(result: dict) -> dict:
     return {k: result[k] for k in (*METRICS, "cases")}
 
@@ -220,10 +246,13 @@ def connect(scheduler: str | None, workers: int | None, dashboard: bool = False)
 
 
 def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, workers: int | None = None,
-              dashboard: bool = False, log=print) -> dict:
-    """Run (or continue) the sweep into ``out``; returns the manifest (also written to out/manifest.json)."""
+              dashboard: bool = False, log=print, archived: str | Path | None = None) -> dict:
+    """Run (or continue) the sweep into ``out``; returns the manifest (also written to out/manifest.json).
+    ``archived``: an ``archive --to`` folder of this sweep; its seeds are not trained again (:func:`archived_seed`)."""
     from dask.distributed import as_completed
 
+    if archived is not None and not Path(archived).is_dir():  # a typo would silently retrain every seed
+        raise FileNotFoundError(f"{archived}: no such folder (give the `archive --to` folder of this sweep)")
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     manifest_path = out / "manifest.json"
@@ -238,6 +267,12 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
                 "folder": str(group_dir(out, policy, scenario) / f"seed_{seed}"),
                 "status": "pending", "train_wall_time_s": None, "eval_wall_time_s": None,
                 "model": None, "test_metrics": None}
+            if archived is not None:
+                found = archived_seed(Path(archived), policy, scenario, seed,
+                                      manifest["runs"][f"{policy}/{scenario}/{seed}"]["train_config"], spec)
+                if found is not None:
+                    manifest["runs"][f"{policy}/{scenario}/{seed}"].update(found)
+                    log(f"archived {policy}/{scenario} seed {seed}: {found['archived']} (not trained again)")
 
     def save() -> None:
         write_json_atomic(manifest_path, manifest)
@@ -249,7 +284,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
         for policy, scenario in groups:
             cfg = spec.train_config(policy, scenario)
             for chunk in spec.seed_chunks():
-                seeds = list(chunk)
+                seeds = [s for s in chunk if "archived" not in manifest["runs"][f"{policy}/{scenario}/{s}"]]
+                if not seeds:
+                    continue
                 trained = client.submit(train_group_task, str(out), policy, scenario, seeds, cfg.to_dict(),
                                         done_marker_name(seeds, list(spec.seeds)),
                                         key=f"train-{policy}-{scenario}-{'-'.join(map(str, seeds))}-{out.name}",
@@ -395,14 +432,16 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     (``selected_ckpt_<episode>.pt``) and ``test_metrics.json`` (the ``evaluate --json`` layout plus seed,
     selection and spec; no per-episode records), and the manifest as ``dest/sweep_manifest.json``. Not the replay
     states or the other checkpoints. Returns the seed folders written; rerunning overwrites them (a sweep archived
-    again when more seeds are done)."""
+    again when more seeds are done). Seeds the sweep counted as done from an earlier archive (``--archived``) are
+    left where they are."""
     import shutil
 
     from .curves import read_train_log, training_curve, write_training_curve
 
     folder, dest = Path(folder), Path(dest)
     manifest = load_manifest(folder)
-    done = [r for r in manifest["runs"].values() if r.get("status") == "done"]
+    # Seeds the sweep took from an earlier archive (``--archived``) have nothing in this folder to copy.
+    done = [r for r in manifest["runs"].values() if r.get("status") == "done" and "archived" not in r]
     if not done:
         raise ValueError(f"{folder}: no seed is evaluated yet (nothing to archive)")
     written = []

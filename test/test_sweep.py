@@ -327,3 +327,44 @@ def test_merged_tables_list_scenarios_and_methods_in_the_papers_order(tmp_path):
     merged = merge_manifests([("files", manifest_from_results(files))])
     assert merged["spec"]["scenarios"] == ["simple", "complex"]
     assert merged["spec"]["policies"] == ["orca", "lm_sarl", "sg_dqn"]
+
+
+def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_rest(tiny_sweep, tmp_path):
+    """The sweep folder is gone (another machine) but its archive was committed: ``--archived`` counts the archived
+    seeds as done (their test metrics in the manifest and table), trains the missing seed only, and ``archive``
+    of the new folder adds that seed beside the old ones. Other settings than the archive's, or a wrong folder,
+    are refused before anything trains."""
+    out, _ = tiny_sweep
+    dest = tmp_path / "archived"
+    assert _cli("archive", str(out), "--to", str(dest)).returncode == 0
+    new = tmp_path / "new_machine"
+    args = ("sweep", "--policies", "sg_dqn", "--scenarios", "simple", "--seeds", "7", "17", "27", "--seeds-per-group",
+            "1", "--episodes", "2", "--test-cases", "3", "--select-val-cases", "2", "--select-top", "1", "--workers",
+            "1", "--out", str(new), *TINY)
+    proc = _cli(*args, "--archived", str(dest))
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    trained = [line.split(":")[0] for line in proc.stdout.splitlines() if line.startswith("trained ")]
+    assert trained == ["trained sg_dqn/simple seeds [27]"]
+    assert sum(line.startswith("archived sg_dqn/simple seed") for line in proc.stdout.splitlines()) == 2
+    assert not (new / "sg_dqn_simple" / "seed_7").exists() and (new / "sg_dqn_simple" / "seed_27").exists()
+    old_runs = json.loads((out / "manifest.json").read_text())["runs"]
+    runs = json.loads((new / "manifest.json").read_text())["runs"]
+    for seed in (7, 17):
+        run = runs[f"sg_dqn/simple/{seed}"]
+        assert run["status"] == "done" and run["test_metrics"] == old_runs[f"sg_dqn/simple/{seed}"]["test_metrics"]
+        assert Path(run["model"]).parent == dest / "sg_dqn_simple" / f"seed_{seed}" and Path(run["model"]).exists()
+    assert runs["sg_dqn/simple/27"]["status"] == "done" and "archived" not in runs["sg_dqn/simple/27"]
+    assert any(line.startswith("| sg_dqn | 3 |") for line in proc.stdout.splitlines())
+
+    before = (dest / "sg_dqn_simple" / "seed_7" / "test_metrics.json").read_bytes()
+    again = _cli("archive", str(new), "--to", str(dest))
+    assert again.returncode == 0, again.stderr
+    assert "1 seed(s)" in again.stdout and (dest / "sg_dqn_simple" / "seed_27" / "test_metrics.json").exists()
+    assert (dest / "sg_dqn_simple" / "seed_7" / "test_metrics.json").read_bytes() == before
+
+    at = args.index("--episodes") + 1
+    other = _cli(*args[:at], "3", *args[at + 1:], "--archived", str(dest))  # 3 episodes where the archive has 2
+    assert other.returncode == 2 and "other settings" in other.stderr and "episodes" in other.stderr
+    missing = _cli(*args, "--archived", str(tmp_path / "typo"))
+    assert missing.returncode == 1 and "no such folder" in missing.stderr  # (an OSError: the sweep exits 1)
+    assert "Traceback" not in other.stderr + missing.stderr
