@@ -261,17 +261,16 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
     for policy, scenario in groups:
         cfg = spec.train_config(policy, scenario)
         for seed in spec.seeds:
-            manifest["runs"][f"{policy}/{scenario}/{seed}"] = {
+            run = manifest["runs"][f"{policy}/{scenario}/{seed}"] = {
                 "policy": policy, "scenario": scenario, "seed": seed,
                 "train_config": dataclasses.replace(cfg, seed=seed).to_dict(),
                 "folder": str(group_dir(out, policy, scenario) / f"seed_{seed}"),
                 "status": "pending", "train_wall_time_s": None, "eval_wall_time_s": None,
                 "model": None, "test_metrics": None}
             if archived is not None:
-                found = archived_seed(Path(archived), policy, scenario, seed,
-                                      manifest["runs"][f"{policy}/{scenario}/{seed}"]["train_config"], spec)
+                found = archived_seed(Path(archived), policy, scenario, seed, run["train_config"], spec)
                 if found is not None:
-                    manifest["runs"][f"{policy}/{scenario}/{seed}"].update(found)
+                    run.update(found)
                     log(f"archived {policy}/{scenario} seed {seed}: {found['archived']} (not trained again)")
 
     def save() -> None:
