@@ -90,8 +90,9 @@ def done_marker_name(seeds: list[int], all_seeds: list[int]) -> str:
 
 
 def train_group_task(out: str, policy: str, scenario: str, seeds: list[int], cfg_dict: dict,
-                     marker: str = "train_done.json") -> dict:
-    """Train these seeds of one group in this process; skip them if they finished with the same config."""
+                     marker: str = "train_done.json", _after: list | None = None) -> dict:
+    """Train these seeds of one group in this process; skip them if they finished with the same config.
+    ``_after``: results of the evaluations this training waits for (unused: only the order matters, run_sweep)."""
     import torch
 
     from .train import TrainConfig, train_seeds
@@ -280,22 +281,32 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
     client, cluster = connect(scheduler, workers, dashboard)
     try:
         futures = {}
+        # Each training waits for the evaluations of the training `slots` places before it. Without this a free
+        # worker takes the next (hours-long) training before the evaluation of the seed it just trained (Dask
+        # prefers it; `priority=` did not change that), and a sweep stopped at a session's end keeps no test
+        # metrics of its finished seeds. With `slots` = the cluster's threads, no worker idles while it waits
+        # (an external scheduler with no worker yet: no waiting, since its later workers could not be counted).
+        slots = sum(client.nthreads().values()) or len(groups) * len(spec.seeds)
+        evals_of_training: list[list] = []
         for policy, scenario in groups:
             cfg = spec.train_config(policy, scenario)
             for chunk in spec.seed_chunks():
                 seeds = [s for s in chunk if "archived" not in manifest["runs"][f"{policy}/{scenario}/{s}"]]
                 if not seeds:
                     continue
+                after = evals_of_training[-slots] if len(evals_of_training) >= slots else []
                 trained = client.submit(train_group_task, str(out), policy, scenario, seeds, cfg.to_dict(),
-                                        done_marker_name(seeds, list(spec.seeds)),
+                                        done_marker_name(seeds, list(spec.seeds)), after,
                                         key=f"train-{policy}-{scenario}-{'-'.join(map(str, seeds))}-{out.name}",
                                         pure=False)
                 futures[trained] = ("train", policy, scenario, seeds)
+                evals_of_training.append([])
                 for seed in seeds:
                     ev = client.submit(evaluate_seed_task, trained, str(out), policy, scenario, seed, spec.test_cases,
                                        spec.select_val_cases, spec.select_top,
                                        key=f"eval-{policy}-{scenario}-{seed}-{out.name}", pure=False)
                     futures[ev] = ("eval", policy, scenario, seed)
+                    evals_of_training[-1].append(ev)
         for future in as_completed(list(futures)):
             kind, policy, scenario, seed = futures[future]
             result = future.result()  # a task's exception is raised here, naming its run

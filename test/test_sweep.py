@@ -96,6 +96,22 @@ def test_seeds_per_group_trains_each_chunk_as_its_own_task_and_resumes(tmp_path)
     assert {p: p.stat().st_mtime for p in out.rglob("train_state.pt")} == states
 
 
+def test_on_one_worker_each_seed_is_evaluated_before_the_next_seed_trains(tmp_path):
+    """A sweep that stops mid-way (a session's end) keeps every finished seed's test metrics: on one worker the
+    evaluation of a trained seed runs before the next seed's training, not after all of them."""
+    out = tmp_path / "s"
+    proc = _cli("sweep", "--policies", "sg_dqn", "--scenarios", "simple", "--seeds", "7", "17", "27",
+                "--seeds-per-group", "1", "--episodes", "2", "--test-cases", "2", "--select-val-cases", "2",
+                "--select-top", "1", "--workers", "1", "--out", str(out), *TINY)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    order = [" ".join(line.split()[:3]).rstrip(":") for line in proc.stdout.splitlines()
+             if line.startswith(("trained ", "evaluated "))]
+    assert order == ["trained sg_dqn/simple seeds", "evaluated sg_dqn/simple seed"] * 3
+    seeds = [line.split("[")[1].split("]")[0] if line.startswith("trained ") else line.split()[3]
+             for line in proc.stdout.splitlines() if line.startswith(("trained ", "evaluated "))]
+    assert seeds == ["7", "7", "17", "17", "27", "27"]
+
+
 def test_table_from_the_sweep(tiny_sweep):
     out, _ = tiny_sweep
     proc = _cli("table", "--sweep", str(out))
