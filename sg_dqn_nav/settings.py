@@ -94,3 +94,11 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+def config_differences(had: dict, want: dict, shared_only: bool = False) -> list[str]:
+    """Each setting whose value in ``had`` (a run's saved config) is not the one in ``want``, as
+    ``"key <had> there, <want> now"``, sorted by key. ``shared_only``: compare only the keys both have (a key
+    only one side has is an option added or removed since that run); otherwise a missing key reads as None."""
+    keys = had.keys() & want.keys() if shared_only else had.keys() | want.keys()
+    return [f"{k} {had.get(k)!r} there, {want.get(k)!r} now" for k in sorted(keys) if had.get(k) != want.get(k)]

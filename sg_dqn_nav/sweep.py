@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .names import LEARNED_POLICIES, TABLE_POLICIES
+from .settings import config_differences
 
 MANIFEST_FORMAT = "sg_dqn_nav/sweep-1"
 
@@ -186,9 +187,9 @@ def archived_seed(archived: Path, policy: str, scenario: str, seed: int, train_c
     result = read_seed_result(folder / "test_metrics.json")
     trained = json.loads((folder / "config.json").read_text())["train"]
     # Keys only one side has are options added (or removed) since that run; every shared key must agree.
-    differ = sorted(k for k in train_config.keys() & trained.keys() if train_config[k] != trained[k])
+    differ = config_differences(trained, train_config, shared_only=True)
     asked = {"test_cases": spec.test_cases, "select_val_cases": spec.select_val_cases, "select_top": spec.select_top}
-    differ += sorted(k for k, v in asked.items() if result.get("spec", {}).get(k) != v)
+    differ += config_differences({k: result.get("spec", {}).get(k) for k in asked}, asked)
     if differ:
         raise ValueError(f"{folder} was trained or selected with other settings than this sweep's ({', '.join(differ)}"
                          f"); leave out --archived or give the same settings")

@@ -37,7 +37,7 @@ from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_re
 
 from .learners import QLearner, make_learner
 from .names import LEARNED_POLICIES
-from .settings import TrainConfig
+from .settings import TrainConfig, config_differences
 from .sgdqn import read_checkpoint
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
@@ -413,9 +413,7 @@ class SeedGroupTrainer:
                 raise ValueError(f"--resume: {path} was written by an older sg_dqn_nav (before the seed-batched "
                                  f"trainer); it cannot continue exactly: start a new --out folder")
             if st["train_config"] != run.cfg.to_dict():
-                want, had = run.cfg.to_dict(), st["train_config"]
-                diff = ", ".join(f"{k} {had.get(k)!r} there, {want.get(k)!r} now" for k in sorted(set(want) | set(had))
-                                 if had.get(k) != want.get(k))
+                diff = ", ".join(config_differences(st["train_config"], run.cfg.to_dict()))
                 raise ValueError(f"--resume: {path} was written with a different config ({diff}): resume with "
                                  "the same flags, or train into a new --out folder")
             self.learner.load_seed_state(s, st["learner"])

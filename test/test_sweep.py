@@ -380,7 +380,7 @@ def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_r
 
     at = args.index("--episodes") + 1
     other = _cli(*args[:at], "3", *args[at + 1:], "--archived", str(dest))  # 3 episodes where the archive has 2
-    assert other.returncode == 2 and "other settings" in other.stderr and "episodes" in other.stderr
+    assert other.returncode == 2 and "other settings" in other.stderr and "episodes 2 there, 3 now" in other.stderr
     missing = _cli(*args, "--archived", str(tmp_path / "typo"))
     assert missing.returncode == 1 and "no such folder" in missing.stderr  # (an OSError: the sweep exits 1)
     assert "Traceback" not in other.stderr + missing.stderr
