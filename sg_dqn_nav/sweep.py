@@ -228,9 +228,10 @@ def _local_cluster(workers: int, dashboard: bool):
     _workers_malloc_like_a_plain_process()
 
     # Every port on loopback: the scheduler, its HTTP endpoint (health/metrics; the Bokeh dashboard when asked
-    # and installed), the workers and their nannies. Without an address the HTTP endpoint takes the host.
+    # and installed), the workers and their nannies. The endpoint always runs; unasked it takes a free port (the
+    # default 8787 is taken by the first of two sweeps side by side, and the second would warn about it).
     return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address="127.0.0.1:8787" if dashboard else None,
+                        dashboard_address="127.0.0.1:8787" if dashboard else "127.0.0.1:0",
                         worker_dashboard_address=None, silence_logs=logging.ERROR)
 
 
