@@ -258,7 +258,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 def _cmd_curves(args: argparse.Namespace) -> int:
     from .curves import aggregate, find_runs, plot_comparison
 
-    runs = find_runs(args.runs)
+    runs = find_runs(args.runs, exclude=args.exclude)
     for (scenario, policy), curve in sorted(aggregate(runs).items()):
         reach = (f"episodes up to {int(curve['episode'][-1])}" if curve["episode"].size
                  else "no sampled episode common to all its seeds (not drawn)")
@@ -490,6 +490,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="run folders or folders of them (searched for config.json), e.g. results/runs")
     p.add_argument("--out", type=Path, default=Path("docs/figures"),
                    help="folder for fig4_training_curves_<scenario>.png (default docs/figures)")
+    p.add_argument("--exclude", action="append", default=[], metavar="NAME",
+                   help="leave out the run folders with a path component matching NAME (a shell glob), e.g. a "
+                        "second run of a seed that a sweep also trained (repeatable; a NAME matching nothing is an "
+                        "error)")
     p.set_defaults(func=_cmd_curves)
 
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")

@@ -18,6 +18,7 @@ per-run figure of ``sg_dqn_nav.train.plot_training_curves``.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import json
 import math
 import warnings
@@ -134,13 +135,24 @@ def _run_curve(folder: Path) -> RunCurve | None:
     return RunCurve(policy, scenario, seed, folder, rows)
 
 
-def find_runs(paths: list[str | Path]) -> list[RunCurve]:
-    """Every training run under ``paths`` (folders, searched recursively for ``config.json``).
+def _excluded_by(folder: Path, patterns: list[str]) -> list[str]:
+    """The ``patterns`` (shell globs) that match a component of ``folder``'s path."""
+    return [p for p in patterns if any(fnmatch.fnmatchcase(part, p) for part in folder.parts)]
+
+
+def find_runs(paths: list[str | Path], exclude: list[str] | tuple[str, ...] = ()) -> list[RunCurve]:
+    """Every training run under ``paths`` (folders, searched recursively for ``config.json``), leaving out the
+    run folders whose path has a component matching one of the ``exclude`` globs (e.g. the name of a second run
+    of a seed that a sweep also trained).
 
     The full ``train_log.csv`` is used where present, else the archived ``train_curve.csv``. Raises ValueError
     when a (policy, scenario, seed) appears twice (two runs of one seed would be averaged as two seeds), naming
-    both folders, and FileNotFoundError for a path that does not exist or holds no run.
+    both folders, or when an ``exclude`` pattern leaves out no run (a typo would otherwise draw the seed it
+    meant to drop, or fail on it as found twice); FileNotFoundError for a path that does not exist or holds no
+    run (counting the excluded ones: a path given is expected to hold something).
     """
+    exclude = list(exclude)
+    used: set[str] = set()
     found: dict[tuple[str, str, int], RunCurve] = {}
     for path in map(Path, paths):
         if not path.exists():
@@ -151,11 +163,18 @@ def find_runs(paths: list[str | Path]) -> list[RunCurve]:
             raise FileNotFoundError(f"{path}: no training run (a config.json with a train_log.csv or "
                                     "train_curve.csv beside it)")
         for run in runs:
+            hits = _excluded_by(run.source, exclude)
+            if hits:
+                used.update(hits)
+                continue
             key = (run.policy, run.scenario, run.seed)
             if key in found:
                 raise ValueError(f"{run.policy} {run.scenario} seed {run.seed} twice: {found[key].source} and "
-                                 f"{run.source} (give one of them)")
+                                 f"{run.source} (give one of them, or leave one out with --exclude NAME)")
             found[key] = run
+    unused = [p for p in exclude if p not in used]
+    if unused:
+        raise ValueError(f"--exclude {' '.join(unused)}: matches no run folder under {' '.join(map(str, paths))}")
     return list(found.values())
 
 

@@ -76,6 +76,14 @@ def test_find_runs_reads_logs_and_archived_curves_and_refuses_a_seed_twice(tmp_p
     _run(tmp_path / "b" / "again", "lm_sarl", "simple", 7)
     with pytest.raises(ValueError, match="lm_sarl simple seed 7 twice"):
         find_runs([tmp_path / "a", tmp_path / "b"])
+    # --exclude drops a run folder by any component of its path; a pattern that drops nothing is refused
+    kept = find_runs([tmp_path / "a", tmp_path / "b"], exclude=["again"])
+    assert sorted((r.seed, r.source.name) for r in kept) == [(7, "seed_7"), (17, "seed_17")]
+    kept = find_runs([tmp_path / "a", tmp_path / "b"], exclude=["a"])  # the folder a, both its seeds
+    assert [(r.seed, r.source.name) for r in kept] == [(7, "again")]
+    assert [r.seed for r in find_runs([tmp_path / "a"], exclude=["seed_1*"])] == [7]
+    with pytest.raises(ValueError, match="--exclude agian: matches no run folder"):
+        find_runs([tmp_path / "a", tmp_path / "b"], exclude=["again", "agian"])
     with pytest.raises(FileNotFoundError, match="no training run"):
         find_runs([tmp_path / "a" / "not_a_run"])
     with pytest.raises(FileNotFoundError, match="does not exist"):
@@ -131,6 +139,14 @@ def test_curves_cli_draws_one_figure_per_scenario_and_reports_bad_input(tmp_path
                                                     "fig4_training_curves_simple.png"]
     assert (out / "fig4_training_curves_simple.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "simple   dueling_dqn  seeds 7, episodes up to 5" in proc.stdout
+    _run(tmp_path / "runs" / "d_twice", "sg_dqn", "complex", 7)  # seed 7 of sg_dqn complex again
+    twice = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "curves", str(tmp_path / "runs"), "--out",
+                            str(out)], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert twice.returncode != 0 and "seed 7 twice" in twice.stderr and "Traceback" not in twice.stderr
+    left_out = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "curves", str(tmp_path / "runs"), "--exclude",
+                               "d_*", "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert left_out.returncode == 0, left_out.stderr
+    assert "complex  sg_dqn       seeds 7, episodes up to 5" in left_out.stdout
     bad = subprocess.run([sys.executable, "-m", "sg_dqn_nav.cli", "curves", str(tmp_path / "nowhere")],
                          cwd=REPO, capture_output=True, text=True, timeout=300)
     assert bad.returncode != 0 and "does not exist" in bad.stderr and "Traceback" not in bad.stderr
