@@ -1,10 +1,12 @@
 """Where the navigation time goes: path length against speed, per method, on test cases (successful episodes).
 
-For each policy's shipped model, runs test cases 0..N-1 one by one and reports over the successful episodes the
-navigation time, the robot's mean speed, its path length beside the start-to-end distance, and the steps it
-moved slower than 0.3 m/s. A method that is slower because it detours has a longer path at the same speed.
+For each policy's shipped model (or each ``--checkpoint POLICY=PATH``), runs the cases one by one and reports over
+the successful episodes the navigation time, the robot's mean speed, its path length beside the start-to-end
+distance, and the steps it moved slower than 0.3 m/s. A method that is slower because it detours has a longer path
+at the same speed.
 
     python benchmarks/path_stats.py [--scenario simple] [--cases 100] [--policies sg_dqn mp_rgl lm_sarl ...]
+    python benchmarks/path_stats.py --scenario complex --phase val --checkpoint dueling_dqn=runs/x/ckpt_5000.pt ...
 """
 from __future__ import annotations
 
@@ -25,12 +27,11 @@ SLOW = 0.3
 """m/s: below this a step counts as slow (the action set's lowest non-zero speed is 0.2)."""
 
 
-def path_stats(name: str, cfg: SimConfig, cases: int) -> dict:
-    policy = make_policy(name, cfg, None)
+def path_stats(policy, cfg: SimConfig, cases: int, phase: str = "test", first_case: int = 0) -> dict:
     rows = []
-    for case in range(cases):
+    for case in range(first_case, first_case + cases):
         sim = CrowdSim(cfg)
-        obs = sim.reset("test", case)
+        obs = sim.reset(phase, case)
         policy.reset()
         positions, speeds = [obs.robot[:2].copy()], []
         while True:
@@ -54,17 +55,39 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
     parser.add_argument("--cases", type=int, default=100)
+    parser.add_argument("--first-case", type=int, default=0)
+    parser.add_argument("--phase", default="test", choices=("val", "test"))
     parser.add_argument("--policies", nargs="+", default=list(TABLE_POLICIES), choices=TABLE_POLICIES)
+    parser.add_argument("--checkpoint", action="append", default=[], metavar="POLICY=PATH",
+                        help="a checkpoint instead of the shipped models (repeatable; replaces --policies)")
     args = parser.parse_args()
     torch.set_num_threads(1)
     cfg = SimConfig.for_scenario(args.scenario)
-    print(f"{args.scenario} scenario, test cases 0..{args.cases - 1}, successful episodes, shipped models")
+    runs = [(name, None) for name in args.policies]
+    if args.checkpoint:
+        try:
+            runs = [(name, path) for name, path in (c.split("=", 1) for c in args.checkpoint)]
+        except ValueError:  # a --checkpoint without '=': unpacking one item into two
+            parser.error(f"--checkpoint takes POLICY=PATH, got {args.checkpoint}")
+        for name, _ in runs:
+            if name not in TABLE_POLICIES:
+                parser.error(f"--checkpoint {name}=...: unknown policy (one of {', '.join(TABLE_POLICIES)})")
+    last = args.first_case + args.cases - 1
+    print(f"{args.scenario} scenario, {args.phase} cases {args.first_case}..{last}, successful episodes, "
+          f"{'the checkpoints given' if args.checkpoint else 'shipped models'}")
     print("| method | successes | Nav. Time (s) | mean speed (m/s) | path (m) | start-to-end (m) | "
           f"steps < {SLOW} m/s |")
     print("|---|---|---|---|---|---|---|")
-    for name in args.policies:
-        s = path_stats(name, cfg, args.cases)
-        print(f"| {name} | {s['successes']} | {s['nav_time']:.2f} | {s['speed']:.3f} | {s['path']:.2f} | "
+    policies = []
+    for name, model in runs:  # all built before any runs: a bad checkpoint stops the script at once
+        try:
+            policies.append(make_policy(name, cfg, model))
+        except (FileNotFoundError, ValueError) as err:  # a missing file, another policy's or scenario's checkpoint
+            parser.error(str(err))
+    for (name, model), policy in zip(runs, policies):
+        s = path_stats(policy, cfg, args.cases, args.phase, args.first_case)
+        label = name if model is None else f"{name} {model}"
+        print(f"| {label} | {s['successes']} | {s['nav_time']:.2f} | {s['speed']:.3f} | {s['path']:.2f} | "
               f"{s['straight']:.2f} | {s['slow_steps']:.1f} |")
 
 
