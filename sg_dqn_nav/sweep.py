@@ -197,7 +197,10 @@ def archived_seed(archived: Path, policy: str, scenario: str, seed: int, train_c
     if not model.exists():
         raise FileNotFoundError(f"{model}: the archived checkpoint of {policy}/{scenario} seed {seed} is missing")
     return {"status": "done", "archived": str(folder), "model": str(model), "selected_episode": result["episode"],
-            "val": result.get("val"), "test_metrics": _metrics_of(result), "result": str(folder / "test_metrics.json")}
+            "val": result.get("val"), "test_metrics": _metrics_of(result), "result": str(folder / "test_metrics.json"),
+            # what the sweep that trained it recorded (None for seeds archived before these were kept)
+            "trained_with_seeds": result.get("trained_with_seeds"),
+            "train_wall_time_s": result.get("train_wall_time_s")}
 
 
 def _metrics_of(result: dict) -> dict:
@@ -318,6 +321,8 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
                     run = manifest["runs"][f"{policy}/{scenario}/{s}"]
                     run["status"] = "trained"
                     run["train_wall_time_s"] = result.get("wall_time_s")
+                    # the stack it trained in: a seed's numbers depend on it (docs/design.md, "several seeds")
+                    run["trained_with_seeds"] = list(seed)
                 log(f"trained {policy}/{scenario} seeds {seed}: {result.get('wall_time_s', 0):.1f} s{skipped}")
                 note = slow_worker_note(result)
                 if note is not None:
@@ -476,6 +481,9 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
             stale.unlink()
         shutil.copy2(model, target / f"selected_{model.name}")
         result["archived_model"] = f"selected_{model.name}"
+        # the seed's own record, kept beyond this manifest (which a later sweep with other seeds per group rewrites)
+        result["trained_with_seeds"] = run.get("trained_with_seeds")
+        result["train_wall_time_s"] = run.get("train_wall_time_s")
         (target / "test_metrics.json").write_text(json.dumps(result, indent=1))
         written.append(target)
     shutil.copy2(folder / "manifest.json", dest / "sweep_manifest.json")

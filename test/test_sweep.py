@@ -370,6 +370,9 @@ def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_r
         assert run["status"] == "done" and run["test_metrics"] == old_runs[f"sg_dqn/simple/{seed}"]["test_metrics"]
         assert Path(run["model"]).parent == dest / "sg_dqn_simple" / f"seed_{seed}" and Path(run["model"]).exists()
     assert runs["sg_dqn/simple/27"]["status"] == "done" and "archived" not in runs["sg_dqn/simple/27"]
+    # each seed's stack survives the archive: 7 and 17 trained as one task there, 27 alone here
+    assert [runs[f"sg_dqn/simple/{seed}"]["trained_with_seeds"] for seed in (7, 17, 27)] == [[7, 17], [7, 17], [27]]
+    assert runs["sg_dqn/simple/7"]["train_wall_time_s"] == old_runs["sg_dqn/simple/7"]["train_wall_time_s"] > 0
     assert any(line.startswith("| sg_dqn | 3 |") for line in proc.stdout.splitlines())
 
     before = (dest / "sg_dqn_simple" / "seed_7" / "test_metrics.json").read_bytes()
@@ -377,6 +380,8 @@ def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_r
     assert again.returncode == 0, again.stderr
     assert "1 seed(s)" in again.stdout and (dest / "sg_dqn_simple" / "seed_27" / "test_metrics.json").exists()
     assert (dest / "sg_dqn_simple" / "seed_7" / "test_metrics.json").read_bytes() == before
+    seed_27 = json.loads((dest / "sg_dqn_simple" / "seed_27" / "test_metrics.json").read_text())
+    assert seed_27["trained_with_seeds"] == [27]
 
     at = args.index("--episodes") + 1
     other = _cli(*args[:at], "3", *args[at + 1:], "--archived", str(dest))  # 3 episodes where the archive has 2
