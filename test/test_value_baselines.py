@@ -151,12 +151,12 @@ def test_the_rgl_value_projection_is_an_option_and_older_checkpoints_load_withou
     assert new.model_config.rgl_value_projection and new.predictor.graph.w_v is not None
     from sg_dqn_nav.sgdqn import shipped_model
 
-    # the shipped models say which they are: MP-RGL simple is a six-seed sweep's seed (trained with it, shipped
-    # 2026-12-22), MP-RGL complex the seed-7 run of 2026-12-17, written before the option existed
-    for scenario, with_projection in (("simple", True), ("complex", False)):
+    # the shipped models are seeds of the six-seed sweeps (since 2026-12-22), trained with it: their checkpoints
+    # say so and load the projection (the earlier seed-7 models, written before the option, loaded without it)
+    for scenario in ("simple", "complex"):
         shipped = load_value_checkpoint(shipped_model(scenario, "mp_rgl"), scenario, "mp_rgl")
-        assert shipped.model_config.rgl_value_projection is with_projection
-        assert (shipped.value_net.graph.w_v is not None) is with_projection
+        assert shipped.model_config.rgl_value_projection is True
+        assert shipped.value_net.graph.w_v is not None and shipped.predictor.graph.w_v is not None
 
 
 def test_local_map_on_a_hand_built_crowd():
