@@ -20,6 +20,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from crowd_sim_node.env import CrowdSim  # noqa: E402
+from sg_dqn_nav.evaluate import run_episode  # noqa: E402
 from sg_dqn_nav.names import TABLE_POLICIES  # noqa: E402
 from sg_dqn_nav.policies import make_policy  # noqa: E402
 
@@ -27,28 +28,29 @@ SLOW = 0.3
 """m/s: below this a step counts as slow (the action set's lowest non-zero speed is 0.2)."""
 
 
+def episode_path_stats(trajectory: list, time_step: float) -> tuple[float, float, float, float, int]:
+    """One episode's (navigation time s, mean speed m/s, path length m, start-to-end distance m, slow steps).
+
+    :param trajectory: one (robot (9,), humans (N, 5)) per step, the start included (``run_episode``'s).
+    """
+    positions = np.array([robot[:2] for robot, _ in trajectory])
+    speeds = np.array([np.hypot(robot[2], robot[3]) for robot, _ in trajectory[1:]])  # after each step
+    return ((len(trajectory) - 1) * time_step, float(speeds.mean()),
+            float(np.linalg.norm(np.diff(positions, axis=0), axis=1).sum()),
+            float(np.linalg.norm(positions[-1] - positions[0])), int(np.sum(speeds < SLOW)))
+
+
 def path_stats(policy, cfg: SimConfig, cases: int, phase: str = "test", first_case: int = 0) -> dict:
+    """Means over the successful episodes of cases ``first_case ..``; NaN (and successes 0) when none succeeds."""
+    sim = CrowdSim(cfg)
     rows = []
     for case in range(first_case, first_case + cases):
-        sim = CrowdSim(cfg)
-        obs = sim.reset(phase, case)
-        policy.reset()
-        positions, speeds = [obs.robot[:2].copy()], []
-        while True:
-            res = sim.step(policy.predict(obs.robot, obs.humans))
-            obs = res.observation
-            positions.append(obs.robot[:2].copy())
-            speeds.append(float(np.hypot(*obs.robot[2:4])))
-            if res.done:
-                break
-        if res.outcome.name.lower() != "success":
-            continue
-        p = np.array(positions)
-        rows.append((len(speeds) * cfg.time_step, np.mean(speeds), np.linalg.norm(np.diff(p, axis=0), axis=1).sum(),
-                     np.linalg.norm(p[-1] - p[0]), np.sum(np.array(speeds) < SLOW)))
-    r = np.array(rows)
-    return dict(successes=len(r), nav_time=r[:, 0].mean(), speed=r[:, 1].mean(), path=r[:, 2].mean(),
-                straight=r[:, 3].mean(), slow_steps=r[:, 4].mean())
+        trajectory: list = []
+        if run_episode(sim, policy, phase, case, trajectory).outcome == "success":
+            rows.append(episode_path_stats(trajectory, cfg.time_step))
+    keys = ("nav_time", "speed", "path", "straight", "slow_steps")
+    means = np.array(rows).mean(axis=0) if rows else np.full(len(keys), np.nan)
+    return dict(successes=len(rows), **{k: float(v) for k, v in zip(keys, means)})
 
 
 def main() -> None:

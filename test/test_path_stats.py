@@ -1,0 +1,60 @@
+"""benchmarks/path_stats.py: its per-episode numbers agree with the evaluation harness and with each other."""
+from __future__ import annotations
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+
+from crowd_sim_node.config import SimConfig
+from crowd_sim_node.env import CrowdSim
+from sg_dqn_nav.evaluate import evaluate, run_episode
+from sg_dqn_nav.policies import make_policy
+
+_SPEC = importlib.util.spec_from_file_location(
+    "path_stats", Path(__file__).resolve().parents[1] / "benchmarks" / "path_stats.py")
+path_stats = importlib.util.module_from_spec(_SPEC)
+_SPEC.loader.exec_module(path_stats)
+
+
+class StandStill:
+    """Never moves: every episode times out."""
+
+    name = "stand_still"
+
+    def reset(self) -> None:
+        pass
+
+    def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        return np.zeros(2)
+
+
+def test_episode_stats_are_consistent_with_the_trajectory():
+    cfg = SimConfig.for_scenario("simple")
+    trajectory: list = []
+    rec = run_episode(CrowdSim(cfg), make_policy("orca", cfg, None), "test", 3, trajectory)
+    nav_time, speed, path, straight, slow = path_stats.episode_path_stats(trajectory, cfg.time_step)
+    assert math.isclose(nav_time, rec.time)
+    # the robot moves by its velocity times the step, so the path is the mean speed times the time
+    assert math.isclose(path, speed * nav_time, rel_tol=1e-9)
+    assert path >= straight > 0
+    assert 0 <= slow <= len(trajectory) - 1
+
+
+def test_means_over_successes_match_the_harness():
+    cfg = SimConfig.for_scenario("simple")
+    policy = make_policy("orca", cfg, None)
+    stats = path_stats.path_stats(policy, cfg, cases=6, phase="test", first_case=10)
+    _, records = evaluate(policy, cfg, first_case=10, cases=6, phase="test", progress=False)
+    times = [r.time for r in records if r.outcome == "success"]
+    assert stats["successes"] == len(times) > 0
+    assert math.isclose(stats["nav_time"], float(np.mean(times)))
+    assert stats["path"] >= stats["straight"]
+
+
+def test_no_success_gives_nan_not_an_error():
+    cfg = SimConfig.for_scenario("simple")
+    stats = path_stats.path_stats(StandStill(), cfg, cases=2, phase="val")
+    assert stats["successes"] == 0
+    assert all(math.isnan(stats[k]) for k in ("nav_time", "speed", "path", "straight", "slow_steps"))
