@@ -109,7 +109,12 @@ def train_group_task(out: str, policy: str, scenario: str, seeds: list[int], cfg
     outs = [folder / f"seed_{s}" for s in seeds]
     resumed = any((o / "train_state.pt").exists() for o in outs)
     train_seeds(cfg, seeds, outs, resume=True, progress=False)
-    result = {"spec": want, "wall_time_s": time.perf_counter() - t0, "resumed": resumed,
+    # The training's own clock, summed over every process that trained it (a resumed group's wall_time_s is this
+    # process's part only); the seeds of a group share it. Read from the last checkpoint, which the final episode's
+    # validation wrote.
+    trained_s = torch.load(outs[0] / "last.pt", map_location="cpu", weights_only=False)["train_info"]["wall_time_s"]
+    result = {"spec": want, "wall_time_s": time.perf_counter() - t0, "train_elapsed_s": float(trained_s),
+              "resumed": resumed,
               "seed_dirs": [str(o) for o in outs],
               "malloc_trim_threshold": os.environ.get("MALLOC_TRIM_THRESHOLD_")}  # see slow_worker_note
     write_json_atomic(done_marker, result)
@@ -320,10 +325,15 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
                 for s in seed:  # the seeds trained together
                     run = manifest["runs"][f"{policy}/{scenario}/{s}"]
                     run["status"] = "trained"
-                    run["train_wall_time_s"] = result.get("wall_time_s")
+                    # over all the processes that trained it (a marker written before train_elapsed_s: this one's)
+                    run["train_wall_time_s"] = result.get("train_elapsed_s", result.get("wall_time_s"))
                     # the stack it trained in: a seed's numbers depend on it (docs/design.md, "several seeds")
                     run["trained_with_seeds"] = list(seed)
-                log(f"trained {policy}/{scenario} seeds {seed}: {result.get('wall_time_s', 0):.1f} s{skipped}")
+                total = result.get("train_elapsed_s")
+                resumed_note = (f" ({total:.1f} s of training in all)" if result.get("resumed") and total is not None
+                                else "")
+                log(f"trained {policy}/{scenario} seeds {seed}: {result.get('wall_time_s', 0):.1f} s"
+                    f"{resumed_note}{skipped}")
                 note = slow_worker_note(result)
                 if note is not None:
                     log(note)

@@ -181,9 +181,12 @@ def test_an_interrupted_group_resumes_exactly_inside_the_sweep(tmp_path):
     for out in outs:
         state = torch.load(out / "train_state.pt", weights_only=False)
         state["train_config"]["episodes"] = 4  # the sweep's run, stopped at its episode-2 checkpoint
+        state["elapsed"] = 1000.0  # as if the first two episodes had taken 1000 s in an earlier process
         torch.save(state, out / "train_state.pt")
     result = train_group_task(str(sweep), "sg_dqn", "simple", list(spec.seeds), cfg.to_dict())
     assert result["resumed"] and not result["skipped"]
+    # the training time counts the earlier process's too; wall_time_s is this process's part
+    assert result["train_elapsed_s"] > 1000.0 > result["wall_time_s"]
     for a, b in zip(straight, outs):
         wa = torch.load(a / "last.pt", weights_only=False)["q_net"]
         wb = torch.load(b / "last.pt", weights_only=False)["q_net"]
