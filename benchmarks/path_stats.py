@@ -7,6 +7,12 @@ at the same speed.
 
     python benchmarks/path_stats.py [--scenario simple] [--cases 100] [--policies sg_dqn mp_rgl lm_sarl ...]
     python benchmarks/path_stats.py --scenario complex --phase val --checkpoint dueling_dqn=runs/x/ckpt_5000.pt ...
+    python benchmarks/path_stats.py --scenario complex --by-waiting --checkpoint dueling_dqn=... (every episode)
+
+``--by-waiting`` asks instead whether waiting and colliding go together within one model: over every episode, the
+collision rate of those that waited (at least ``--wait-steps`` steps slower than 0.3 m/s) against the others'.
+A collision ends an episode early, so a colliding episode has had less time to wait: the split leans towards
+"the waiting episodes collide less", and a higher collision rate among them holds despite it.
 """
 from __future__ import annotations
 
@@ -53,6 +59,28 @@ def path_stats(policy, cfg: SimConfig, cases: int, phase: str = "test", first_ca
     return dict(successes=len(rows), **{k: float(v) for k, v in zip(keys, means)})
 
 
+def waiting_and_collisions(policy, cfg: SimConfig, cases: int, phase: str = "test", first_case: int = 0,
+                           wait_steps: int = 4) -> dict:
+    """Every episode of cases ``first_case ..`` split by whether it waited (>= ``wait_steps`` slow steps).
+
+    :returns: ``waited`` / ``others``: episode counts; ``waited_collisions`` / ``others_collisions``: how many of
+        each collided; ``waited_rate`` / ``others_rate``: those as fractions (NaN for an empty group).
+    """
+    if wait_steps < 1:
+        raise ValueError(f"wait_steps must be >= 1, got {wait_steps}")
+    sim = CrowdSim(cfg)
+    counts = {"waited": 0, "others": 0, "waited_collisions": 0, "others_collisions": 0}
+    for case in range(first_case, first_case + cases):
+        trajectory: list = []
+        outcome = run_episode(sim, policy, phase, case, trajectory).outcome
+        group = "waited" if episode_path_stats(trajectory, cfg.time_step)[4] >= wait_steps else "others"
+        counts[group] += 1
+        counts[f"{group}_collisions"] += int(outcome == "collision")
+    for group in ("waited", "others"):
+        counts[f"{group}_rate"] = counts[f"{group}_collisions"] / counts[group] if counts[group] else float("nan")
+    return counts
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
@@ -60,6 +88,10 @@ def main() -> None:
     parser.add_argument("--first-case", type=int, default=0)
     parser.add_argument("--phase", default="test", choices=("val", "test"))
     parser.add_argument("--policies", nargs="+", default=list(TABLE_POLICIES), choices=TABLE_POLICIES)
+    parser.add_argument("--by-waiting", action="store_true",
+                        help="collision rate of the episodes that waited against the others' (every episode)")
+    parser.add_argument("--wait-steps", type=int, default=4,
+                        help="with --by-waiting: slow steps that make an episode one that waited (default 4 = 1 s)")
     parser.add_argument("--checkpoint", action="append", default=[], metavar="POLICY=PATH",
                         help="a checkpoint instead of the shipped models (repeatable; replaces --policies)")
     args = parser.parse_args()
@@ -74,18 +106,31 @@ def main() -> None:
         for name, _ in runs:
             if name not in TABLE_POLICIES:
                 parser.error(f"--checkpoint {name}=...: unknown policy (one of {', '.join(TABLE_POLICIES)})")
+    if args.wait_steps < 1:
+        parser.error(f"--wait-steps must be >= 1, got {args.wait_steps}")
     last = args.first_case + args.cases - 1
-    print(f"{args.scenario} scenario, {args.phase} cases {args.first_case}..{last}, successful episodes, "
-          f"{'the checkpoints given' if args.checkpoint else 'shipped models'}")
-    print("| method | successes | Nav. Time (s) | mean speed (m/s) | path (m) | start-to-end (m) | "
-          f"steps < {SLOW} m/s |")
-    print("|---|---|---|---|---|---|---|")
     policies = []
     for name, model in runs:  # all built before any runs: a bad checkpoint stops the script at once
         try:
             policies.append(make_policy(name, cfg, model))
         except (FileNotFoundError, ValueError) as err:  # a missing file, another policy's or scenario's checkpoint
             parser.error(str(err))
+    source = "the checkpoints given" if args.checkpoint else "shipped models"
+    if args.by_waiting:
+        print(f"{args.scenario} scenario, {args.phase} cases {args.first_case}..{last}, every episode, {source}; "
+              f"waited = at least {args.wait_steps} steps < {SLOW} m/s")
+        print("| method | waited | their collisions | others | their collisions |")
+        print("|---|---|---|---|---|")
+        for (name, model), policy in zip(runs, policies):
+            w = waiting_and_collisions(policy, cfg, args.cases, args.phase, args.first_case, args.wait_steps)
+            label = name if model is None else f"{name} {model}"
+            print(f"| {label} | {w['waited']} | {w['waited_collisions']} ({w['waited_rate']:.3f}) | "
+                  f"{w['others']} | {w['others_collisions']} ({w['others_rate']:.3f}) |")
+        return
+    print(f"{args.scenario} scenario, {args.phase} cases {args.first_case}..{last}, successful episodes, {source}")
+    print("| method | successes | Nav. Time (s) | mean speed (m/s) | path (m) | start-to-end (m) | "
+          f"steps < {SLOW} m/s |")
+    print("|---|---|---|---|---|---|---|")
     for (name, model), policy in zip(runs, policies):
         s = path_stats(policy, cfg, args.cases, args.phase, args.first_case)
         label = name if model is None else f"{name} {model}"

@@ -6,6 +6,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim
@@ -58,3 +59,25 @@ def test_no_success_gives_nan_not_an_error():
     stats = path_stats.path_stats(StandStill(), cfg, cases=2, phase="val")
     assert stats["successes"] == 0
     assert all(math.isnan(stats[k]) for k in ("nav_time", "speed", "path", "straight", "slow_steps"))
+
+
+def test_waiting_split_counts_every_episode_and_its_collisions():
+    cfg = SimConfig.for_scenario("simple")
+    policy = make_policy("orca", cfg, None)
+    split = path_stats.waiting_and_collisions(policy, cfg, cases=6, phase="test", first_case=10)
+    _, records = evaluate(policy, cfg, first_case=10, cases=6, phase="test", progress=False)
+    assert split["waited"] + split["others"] == 6
+    assert split["waited_collisions"] + split["others_collisions"] == sum(r.outcome == "collision" for r in records)
+
+
+def test_a_robot_that_never_moves_always_waited():
+    cfg = SimConfig.for_scenario("simple")
+    split = path_stats.waiting_and_collisions(StandStill(), cfg, cases=2, phase="val")
+    assert (split["waited"], split["others"]) == (2, 0)
+    assert split["waited_rate"] == 0.0 and math.isnan(split["others_rate"])
+
+
+def test_waiting_split_refuses_a_threshold_below_one_step():
+    cfg = SimConfig.for_scenario("simple")
+    with pytest.raises(ValueError, match="wait_steps"):
+        path_stats.waiting_and_collisions(StandStill(), cfg, cases=1, wait_steps=0)
