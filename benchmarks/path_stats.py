@@ -46,14 +46,18 @@ def episode_path_stats(trajectory: list, time_step: float) -> tuple[float, float
             float(np.linalg.norm(positions[-1] - positions[0])), int(np.sum(speeds < SLOW)))
 
 
-def path_stats(policy, cfg: SimConfig, cases: int, phase: str = "test", first_case: int = 0) -> dict:
-    """Means over the successful episodes of cases ``first_case ..``; NaN (and successes 0) when none succeeds."""
+def episodes(policy, cfg: SimConfig, cases: int, phase: str, first_case: int):
+    """Yield (outcome, ``episode_path_stats``) for each of cases ``first_case ..``, in order."""
     sim = CrowdSim(cfg)
-    rows = []
     for case in range(first_case, first_case + cases):
         trajectory: list = []
-        if run_episode(sim, policy, phase, case, trajectory).outcome == "success":
-            rows.append(episode_path_stats(trajectory, cfg.time_step))
+        outcome = run_episode(sim, policy, phase, case, trajectory).outcome
+        yield outcome, episode_path_stats(trajectory, cfg.time_step)
+
+
+def path_stats(policy, cfg: SimConfig, cases: int, phase: str = "test", first_case: int = 0) -> dict:
+    """Means over the successful episodes of cases ``first_case ..``; NaN (and successes 0) when none succeeds."""
+    rows = [stats for outcome, stats in episodes(policy, cfg, cases, phase, first_case) if outcome == "success"]
     keys = ("nav_time", "speed", "path", "straight", "slow_steps")
     means = np.array(rows).mean(axis=0) if rows else np.full(len(keys), np.nan)
     return dict(successes=len(rows), **{k: float(v) for k, v in zip(keys, means)})
@@ -68,12 +72,9 @@ def waiting_and_collisions(policy, cfg: SimConfig, cases: int, phase: str = "tes
     """
     if wait_steps < 1:
         raise ValueError(f"wait_steps must be >= 1, got {wait_steps}")
-    sim = CrowdSim(cfg)
     counts = {"waited": 0, "others": 0, "waited_collisions": 0, "others_collisions": 0}
-    for case in range(first_case, first_case + cases):
-        trajectory: list = []
-        outcome = run_episode(sim, policy, phase, case, trajectory).outcome
-        group = "waited" if episode_path_stats(trajectory, cfg.time_step)[4] >= wait_steps else "others"
+    for outcome, (*_, slow_steps) in episodes(policy, cfg, cases, phase, first_case):
+        group = "waited" if slow_steps >= wait_steps else "others"
         counts[group] += 1
         counts[f"{group}_collisions"] += int(outcome == "collision")
     for group in ("waited", "others"):
@@ -116,14 +117,14 @@ def main() -> None:
         except (FileNotFoundError, ValueError) as err:  # a missing file, another policy's or scenario's checkpoint
             parser.error(str(err))
     source = "the checkpoints given" if args.checkpoint else "shipped models"
+    labels = [name if model is None else f"{name} {model}" for name, model in runs]
     if args.by_waiting:
         print(f"{args.scenario} scenario, {args.phase} cases {args.first_case}..{last}, every episode, {source}; "
               f"waited = at least {args.wait_steps} steps < {SLOW} m/s")
         print("| method | waited | their collisions | others | their collisions |")
         print("|---|---|---|---|---|")
-        for (name, model), policy in zip(runs, policies):
+        for label, policy in zip(labels, policies):
             w = waiting_and_collisions(policy, cfg, args.cases, args.phase, args.first_case, args.wait_steps)
-            label = name if model is None else f"{name} {model}"
             print(f"| {label} | {w['waited']} | {w['waited_collisions']} ({w['waited_rate']:.3f}) | "
                   f"{w['others']} | {w['others_collisions']} ({w['others_rate']:.3f}) |")
         return
@@ -131,9 +132,8 @@ def main() -> None:
     print("| method | successes | Nav. Time (s) | mean speed (m/s) | path (m) | start-to-end (m) | "
           f"steps < {SLOW} m/s |")
     print("|---|---|---|---|---|---|---|")
-    for (name, model), policy in zip(runs, policies):
+    for label, policy in zip(labels, policies):
         s = path_stats(policy, cfg, args.cases, args.phase, args.first_case)
-        label = name if model is None else f"{name} {model}"
         print(f"| {label} | {s['successes']} | {s['nav_time']:.2f} | {s['speed']:.3f} | {s['path']:.2f} | "
               f"{s['straight']:.2f} | {s['slow_steps']:.1f} |")
 
