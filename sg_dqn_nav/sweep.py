@@ -205,7 +205,9 @@ def archived_seed(archived: Path, policy: str, scenario: str, seed: int, train_c
             "val": result.get("val"), "test_metrics": _metrics_of(result), "result": str(folder / "test_metrics.json"),
             # what the sweep that trained it recorded (None for seeds archived before these were kept)
             "trained_with_seeds": result.get("trained_with_seeds"),
-            "train_wall_time_s": result.get("train_wall_time_s")}
+            "train_wall_time_s": result.get("train_wall_time_s"),
+            # the select + test time; its test_metrics.json keeps it as wall_time_s
+            "eval_wall_time_s": result.get("wall_time_s")}
 
 
 def _metrics_of(result: dict) -> dict:

@@ -376,6 +376,7 @@ def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_r
     # each seed's stack survives the archive: 7 and 17 trained as one task there, 27 alone here
     assert [runs[f"sg_dqn/simple/{seed}"]["trained_with_seeds"] for seed in (7, 17, 27)] == [[7, 17], [7, 17], [27]]
     assert runs["sg_dqn/simple/7"]["train_wall_time_s"] == old_runs["sg_dqn/simple/7"]["train_wall_time_s"] > 0
+    assert runs["sg_dqn/simple/7"]["eval_wall_time_s"] == old_runs["sg_dqn/simple/7"]["eval_wall_time_s"] > 0
     assert any(line.startswith("| sg_dqn | 3 |") for line in proc.stdout.splitlines())
 
     before = (dest / "sg_dqn_simple" / "seed_7" / "test_metrics.json").read_bytes()
