@@ -126,7 +126,7 @@ def _cmd_seed_tables(args: argparse.Namespace) -> int:
     """Table I/II over seeds from sweep folders and/or result files, merged (each seed once)."""
     from .sweep import load_manifest, manifest_from_results, merge_manifests
 
-    sources = [(f"sweep {folder}", load_manifest(folder)) for folder in args.sweep or []]
+    sources = [(f"sweep {folder}", load_manifest(folder, archive_ok=True)) for folder in args.sweep or []]
     if args.results:
         sources.append((f"{len(args.results)} result file(s)", manifest_from_results(args.results)))
     manifest = merge_manifests(sources)
@@ -388,7 +388,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "policy's shipped model)")
     p.add_argument("--json-dir", default=None, help="write one JSON per policy (metrics + episodes) here")
     p.add_argument("--sweep", nargs="+", type=Path, default=None, metavar="SWEEP",
-                   help="print Table I/II from `sg-dqn-nav sweep --out SWEEP` folders instead (no evaluation): "
+                   help="print Table I/II from `sg-dqn-nav sweep --out SWEEP` folders (or their `archive --to` "
+                        "folders) instead (no evaluation): "
                         "every method's mean +- std over its seeds beside the paper's row (all their scenarios "
                         "unless --scenario); combinable with --results")
     p.add_argument("--results", nargs="+", type=Path, default=None, metavar="JSON",

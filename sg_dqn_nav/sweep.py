@@ -502,10 +502,16 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     return written
 
 
-def load_manifest(folder: str | Path) -> dict:
+def load_manifest(folder: str | Path, archive_ok: bool = False) -> dict:
+    """The manifest of the sweep folder ``folder`` (``manifest.json``). With ``archive_ok``, an ``archive --to``
+    folder is read too (its ``sweep_manifest.json``, the sweep's manifest when it was archived), so the committed
+    archives give their table; ``archive`` itself reads only a sweep folder."""
     path = Path(folder) / "manifest.json"
+    if archive_ok and not path.exists() and (Path(folder) / "sweep_manifest.json").exists():
+        path = Path(folder) / "sweep_manifest.json"
     if not path.exists():
-        raise FileNotFoundError(f"{path} does not exist: run `sg-dqn-nav sweep --out {folder}` first")
+        also = " (or give its `sg-dqn-nav archive --to` folder)" if archive_ok else ""
+        raise FileNotFoundError(f"{path} does not exist: run `sg-dqn-nav sweep --out {folder}` first{also}")
     data = json.loads(path.read_text())
     if data.get("format") != MANIFEST_FORMAT:
         raise ValueError(f"{path} is not a sweep manifest (format {data.get('format')!r})")

@@ -306,6 +306,8 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
     assert (tmp_path / "fig4" / "fig4_training_curves_simple.png").stat().st_size > 0
     table = _cli("table", "--results", *map(str, sorted(dest.glob("*/seed_*/test_metrics.json"))))
     assert table.returncode == 0 and _table_rows(table.stdout) == _table_rows(_cli("table", "--sweep", str(out)).stdout)
+    from_archive = _cli("table", "--sweep", str(dest))  # the committed archive's sweep_manifest.json
+    assert from_archive.returncode == 0 and _table_rows(from_archive.stdout) == _table_rows(table.stdout)
 
     empty = tmp_path / "empty"
     empty.mkdir()
