@@ -27,6 +27,8 @@ from .names import LEARNED_POLICIES, TABLE_POLICIES
 from .settings import config_differences
 
 MANIFEST_FORMAT = "sg_dqn_nav/sweep-1"
+ARCHIVED_MANIFEST = "sweep_manifest.json"
+"""The sweep's manifest as ``archive`` copies it into an ``archive --to`` folder (beside the seed folders)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -498,7 +500,7 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
         result["train_wall_time_s"] = run.get("train_wall_time_s")
         (target / "test_metrics.json").write_text(json.dumps(result, indent=1))
         written.append(target)
-    shutil.copy2(folder / "manifest.json", dest / "sweep_manifest.json")
+    shutil.copy2(folder / "manifest.json", dest / ARCHIVED_MANIFEST)
     return written
 
 
@@ -506,9 +508,9 @@ def load_manifest(folder: str | Path, archive_ok: bool = False) -> dict:
     """The manifest of the sweep folder ``folder`` (``manifest.json``). With ``archive_ok``, an ``archive --to``
     folder is read too (its ``sweep_manifest.json``, the sweep's manifest when it was archived), so the committed
     archives give their table; ``archive`` itself reads only a sweep folder."""
-    path = Path(folder) / "manifest.json"
-    if archive_ok and not path.exists() and (Path(folder) / "sweep_manifest.json").exists():
-        path = Path(folder) / "sweep_manifest.json"
+    path, archived = Path(folder) / "manifest.json", Path(folder) / ARCHIVED_MANIFEST
+    if archive_ok and not path.exists() and archived.exists():
+        path = archived
     if not path.exists():
         also = " (or give its `sg-dqn-nav archive --to` folder)" if archive_ok else ""
         raise FileNotFoundError(f"{path} does not exist: run `sg-dqn-nav sweep --out {folder}` first{also}")
