@@ -8,6 +8,11 @@ at the same speed.
     python benchmarks/path_stats.py [--scenario simple] [--cases 100] [--policies sg_dqn mp_rgl lm_sarl ...]
     python benchmarks/path_stats.py --scenario complex --phase val --checkpoint dueling_dqn=runs/x/ckpt_5000.pt ...
     python benchmarks/path_stats.py --scenario complex --by-waiting --checkpoint dueling_dqn=... (every episode)
+    python benchmarks/path_stats.py --scenario complex --policies mp_rgl --constant-velocity-humans
+
+``--constant-velocity-humans`` asks whether MP-RGL's path comes from its motion predictor or from its value
+network: each MP-RGL model is run twice, as trained and with its predictor replaced by LM-SARL's constant-velocity
+propagation (the same value network; an analysis, not a policy anyone ships).
 
 ``--by-waiting`` asks instead whether waiting and colliding go together within one model: over every episode, the
 collision rate of those that waited (at least ``--wait-steps`` steps slower than 0.3 m/s) against the others'.
@@ -82,6 +87,19 @@ def waiting_and_collisions(policy, cfg: SimConfig, cases: int, phase: str = "tes
     return counts
 
 
+def without_predictor(policy):
+    """The same MP-RGL value network deciding with the humans propagated at constant velocity (LM-SARL's) instead
+    of its motion predictor; a ValueError for a policy without a predictor."""
+    from dataclasses import replace
+
+    from sg_dqn_nav.value_baselines import ValueLookaheadPolicy
+
+    checkpoint = getattr(policy, "checkpoint", None)
+    if not isinstance(policy, ValueLookaheadPolicy) or checkpoint.predictor is None:
+        raise ValueError(f"{policy.name} has no motion predictor to replace (only mp_rgl has one)")
+    return ValueLookaheadPolicy(replace(checkpoint, predictor=None), name=f"{policy.name} constant-velocity humans")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--scenario", default="simple", choices=("simple", "complex"))
@@ -93,6 +111,9 @@ def main() -> None:
                         help="collision rate of the episodes that waited against the others' (every episode)")
     parser.add_argument("--wait-steps", type=int, default=4,
                         help="with --by-waiting: slow steps that make an episode one that waited (default 4 = 1 s)")
+    parser.add_argument("--constant-velocity-humans", action="store_true",
+                        help="mp_rgl only: also run each model with its motion predictor replaced by constant "
+                             "velocity (where its path comes from)")
     parser.add_argument("--checkpoint", action="append", default=[], metavar="POLICY=PATH",
                         help="a checkpoint instead of the shipped models (repeatable; replaces --policies)")
     args = parser.parse_args()
@@ -118,6 +139,13 @@ def main() -> None:
             parser.error(str(err))
     source = "the checkpoints given" if args.checkpoint else "shipped models"
     labels = [name if model is None else f"{name} {model}" for name, model in runs]
+    if args.constant_velocity_humans:
+        try:
+            variants = [without_predictor(policy) for policy in policies]
+        except ValueError as err:  # a policy without a motion predictor
+            parser.error(f"--constant-velocity-humans: {err}")
+        policies = [p for pair in zip(policies, variants) for p in pair]
+        labels = [lab for label in labels for lab in (label, f"{label}, constant-velocity humans")]
     if args.by_waiting:
         print(f"{args.scenario} scenario, {args.phase} cases {args.first_case}..{last}, every episode, {source}; "
               f"waited = at least {args.wait_steps} steps < {SLOW} m/s")

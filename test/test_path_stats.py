@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim
@@ -81,3 +82,29 @@ def test_waiting_split_refuses_a_threshold_below_one_step():
     cfg = SimConfig.for_scenario("simple")
     with pytest.raises(ValueError, match="wait_steps"):
         path_stats.waiting_and_collisions(StandStill(), cfg, cases=1, wait_steps=0)
+
+
+def test_constant_velocity_variant_keeps_the_value_network_and_drops_the_predictor():
+    cfg = SimConfig.for_scenario("complex")
+    trained = make_policy("mp_rgl", cfg, None)
+    variant = path_stats.without_predictor(trained)
+    assert variant.checkpoint.value_net is trained.checkpoint.value_net
+    assert trained.checkpoint.predictor is not None and variant.checkpoint.predictor is None
+    assert variant.lookahead.predictor is None
+    # the humans' next states now come from constant velocity: the action values change, the network does not
+    gen = torch.Generator().manual_seed(0)
+    robot, humans = torch.randn(1, 9, generator=gen), torch.randn(1, 5, 5, generator=gen)
+    robot[:, 4], humans[..., 4] = 0.3, 0.3  # radii (m)
+    mask = torch.ones(1, 5, dtype=torch.bool)
+    with torch.no_grad():
+        assert not torch.allclose(trained.lookahead.action_values(robot, humans, mask),
+                                  variant.lookahead.action_values(robot, humans, mask))
+    # it still drives: one episode runs to an outcome
+    assert run_episode(CrowdSim(cfg), variant, "val", 0).outcome in ("success", "collision", "timeout")
+
+
+@pytest.mark.parametrize("name", ["lm_sarl", "orca"])
+def test_constant_velocity_variant_refuses_a_policy_without_a_predictor(name):
+    cfg = SimConfig.for_scenario("simple")
+    with pytest.raises(ValueError, match="no motion predictor"):
+        path_stats.without_predictor(make_policy(name, cfg, None))
