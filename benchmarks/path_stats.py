@@ -94,10 +94,10 @@ def without_predictor(policy):
 
     from sg_dqn_nav.value_baselines import ValueLookaheadPolicy
 
-    checkpoint = getattr(policy, "checkpoint", None)
-    if not isinstance(policy, ValueLookaheadPolicy) or checkpoint.predictor is None:
+    if not isinstance(policy, ValueLookaheadPolicy) or policy.checkpoint.predictor is None:
         raise ValueError(f"{policy.name} has no motion predictor to replace (only mp_rgl has one)")
-    return ValueLookaheadPolicy(replace(checkpoint, predictor=None), name=f"{policy.name} constant-velocity humans")
+    return ValueLookaheadPolicy(replace(policy.checkpoint, predictor=None),
+                                name=f"{policy.name} constant-velocity humans")
 
 
 def main() -> None:
