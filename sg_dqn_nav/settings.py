@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from .names import LEARNED_POLICIES
+from .names import LEARNED_POLICIES, VALUE_INPUT_FRAMES
 
 
 @dataclass(frozen=True)
@@ -83,10 +83,17 @@ class TrainConfig:
     """torch intra-op threads (on 2 cores, 1 thread per run was fastest; run two trainings in parallel)."""
     attention_hidden: int = 0
     """Attention FCN hidden size (0 = linear, the original GAT form); see ModelConfig."""
+    value_input_frame: str = "goal"
+    """MP-RGL only: its value graph's input frame, 'goal' or 'translated' (the reference code's
+    ``trans_no_rotation``, a diagnostic); see ``sg_dqn_nav.value_baselines.ValueModelConfig``."""
 
     def __post_init__(self) -> None:
         if self.policy not in LEARNED_POLICIES:
             raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
+        if self.value_input_frame not in VALUE_INPUT_FRAMES:
+            raise ValueError(f"value_input_frame must be one of {VALUE_INPUT_FRAMES}, got {self.value_input_frame!r}")
+        if self.value_input_frame != "goal" and self.policy != "mp_rgl":
+            raise ValueError(f"value_input_frame={self.value_input_frame!r} applies to mp_rgl only, not {self.policy}")
         for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
                      "parallel_envs", "threads", "replay_capacity"):
             if getattr(self, name) < 1:
@@ -94,6 +101,16 @@ class TrainConfig:
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
+
+
+#: Settings added after runs had saved their configs, each with the value that reproduces those runs: a saved
+#: config without the key was trained with that value (a resume or an archived sweep seed reads it so).
+ADDED_SETTINGS = {"value_input_frame": "goal"}
+
+
+def with_added_settings(saved: dict) -> dict:
+    """A saved TrainConfig dict completed with :data:`ADDED_SETTINGS` for the keys it predates."""
+    return {**ADDED_SETTINGS, **saved}
 
 
 def config_differences(had: dict, want: dict, shared_only: bool = False) -> list[str]:

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from .names import LEARNED_POLICIES, TABLE_POLICIES
-from .settings import config_differences
+from .settings import config_differences, with_added_settings
 
 MANIFEST_FORMAT = "sg_dqn_nav/sweep-1"
 ARCHIVED_MANIFEST = "sweep_manifest.json"
@@ -193,8 +193,9 @@ def archived_seed(archived: Path, policy: str, scenario: str, seed: int, train_c
         return None
     result = read_seed_result(folder / "test_metrics.json")
     trained = json.loads((folder / "config.json").read_text())["train"]
-    # Keys only one side has are options added (or removed) since that run; every shared key must agree.
-    differ = config_differences(trained, train_config, shared_only=True)
+    # Keys only one side has are options added (or removed) since that run; every shared key must agree, and an
+    # option added since reads as the value the run had (ADDED_SETTINGS).
+    differ = config_differences(with_added_settings(trained), train_config, shared_only=True)
     asked = {"test_cases": spec.test_cases, "select_val_cases": spec.select_val_cases, "select_top": spec.select_top}
     differ += config_differences({k: result.get("spec", {}).get(k) for k in asked}, asked)
     if differ:

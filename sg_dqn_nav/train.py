@@ -37,7 +37,7 @@ from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_re
 
 from .learners import QLearner, make_learner
 from .names import LEARNED_POLICIES
-from .settings import TrainConfig, config_differences
+from .settings import TrainConfig, config_differences, with_added_settings
 from .sgdqn import read_checkpoint
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
@@ -412,8 +412,9 @@ class SeedGroupTrainer:
             if st.get("format") != TRAIN_STATE_FORMAT:
                 raise ValueError(f"--resume: {path} was written by an older sg_dqn_nav (before the seed-batched "
                                  f"trainer); it cannot continue exactly: start a new --out folder")
-            if st["train_config"] != run.cfg.to_dict():
-                diff = ", ".join(config_differences(st["train_config"], run.cfg.to_dict()))
+            saved_cfg = with_added_settings(st["train_config"])
+            if saved_cfg != run.cfg.to_dict():
+                diff = ", ".join(config_differences(saved_cfg, run.cfg.to_dict()))
                 raise ValueError(f"--resume: {path} was written with a different config ({diff}): resume with "
                                  "the same flags, or train into a new --out folder")
             self.learner.load_seed_state(s, st["learner"])

@@ -46,7 +46,7 @@ from crowd_sim_node.reward import compute_reward
 
 from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
-from .names import VALUE_POLICIES
+from .names import VALUE_INPUT_FRAMES, VALUE_POLICIES
 from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
 
@@ -88,10 +88,20 @@ class ValueModelConfig:
     predictor_residual: bool = True
     """Predict next = current + head (as our SG-DQN environment model; the code predicts the next state
     directly, the same function class)."""
+    value_input_frame: str = "goal"
+    """MP-RGL's value graph input: 'goal' (the goal-aligned frame, as every other network here) or 'translated'
+    (the SG-DQN code's ``trans_no_rotation``: world axes, translated to the robot; see :func:`translated_inputs`).
+    'translated' is a diagnostic: it ties the value to the world directions of the training goals
+    (docs/design.md, 'MP-RGL input frame'). The motion predictor stays in the goal frame either way."""
 
     def __post_init__(self) -> None:
         if self.policy not in VALUE_POLICIES:
             raise ValueError(f"ValueModelConfig.policy must be one of {VALUE_POLICIES}, got {self.policy!r}")
+        if self.value_input_frame not in VALUE_INPUT_FRAMES:
+            raise ValueError(f"value_input_frame must be one of {VALUE_INPUT_FRAMES}, got {self.value_input_frame!r}")
+        if self.value_input_frame != "goal" and self.policy != "mp_rgl":
+            raise ValueError(f"value_input_frame {self.value_input_frame!r} is an MP-RGL option; {self.policy} "
+                             "takes the goal-aligned frame only")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -250,8 +260,39 @@ class RGLGraph(nn.Module):
         return H
 
 
+def translated_inputs(robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """The SG-DQN code's ``trans_no_rotation`` input from a goal-frame state (MP-RGL's value graph, option
+    ``value_input_frame='translated'``).
+
+    The code feeds robot [theta, theta, vx, vy, radius, d_goal, angle_to_goal, v_pref, theta] and humans
+    [px - px_r, py - py_r, vx, vy, radius]: world axes, translated, not rotated; theta = pi/2 for its holonomic
+    robot. A goal-frame state keeps the heading relative to the goal, h = theta - angle_to_goal (slot 8), so the
+    same quantities follow by rotating through pi/2 - h into the frame whose y axis is the robot's heading. For
+    our simulator's robot (theta = pi/2 always, ``SimConfig.robot_theta``) that frame is the world frame and the
+    result is the code's input exactly; slots 0, 1 and 8 are the constant pi/2 (slot 8 is zeroed afterwards
+    with ``use_heading`` off, a constant either way).
+
+    :param robot: (..., 9) goal frame. :param humans: (..., N, 5) goal frame. :return: (robot', humans'), same shapes.
+    """
+    phi = math.pi / 2 - robot[..., 8]  # angle_to_goal in the heading-up frame
+    c, s = torch.cos(phi), torch.sin(phi)
+
+    def rot(x, y, c, s):  # goal frame -> heading-up frame: a rotation by +phi
+        return x * c - y * s, x * s + y * c
+
+    vx, vy = rot(robot[..., 2], robot[..., 3], c, s)
+    up = torch.full_like(vx, math.pi / 2)
+    goal_angle = torch.atan2(s, c)  # phi wrapped to (-pi, pi], as the code's atan2
+    robot_t = torch.stack([up, up, vx, vy, robot[..., 4], robot[..., 5], goal_angle, robot[..., 7], up], -1)
+    c, s = c[..., None], s[..., None]
+    px, py = rot(humans[..., 0], humans[..., 1], c, s)
+    hvx, hvy = rot(humans[..., 2], humans[..., 3], c, s)
+    return robot_t, torch.stack([px, py, hvx, hvy, humans[..., 4]], -1)
+
+
 class MPRGLValue(nn.Module):
-    """V(s) of MP-RGL: the value graph's robot row through 32 -> 32 -> 100 -> 100 -> 1; (...)."""
+    """V(s) of MP-RGL: the value graph's robot row through 32 -> 32 -> 100 -> 100 -> 1; (...).
+    Goal-frame inputs; with ``value_input_frame='translated'`` the graph sees :func:`translated_inputs`."""
 
     def __init__(self, cfg: ValueModelConfig | None = None, seeds: int | None = None) -> None:
         super().__init__()
@@ -260,8 +301,15 @@ class MPRGLValue(nn.Module):
         self.graph = RGLGraph(cfg, seeds)
         self.value = _mlp([cfg.rgl_embed, *cfg.value_dims, 1], last_relu=False, seeds=seeds)
 
+    def graph_inputs(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """What the value graph is fed: the goal-frame state itself, or :func:`translated_inputs` of it."""
+        if self.cfg.value_input_frame == "translated":
+            return translated_inputs(robot, humans)
+        return robot, humans
+
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
                 occupancy: torch.Tensor | None = None) -> torch.Tensor:
+        robot, humans = self.graph_inputs(robot, humans)
         return self.value(self.graph(robot, humans, mask)[..., 0, :]).squeeze(-1)
 
 
@@ -469,7 +517,7 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
         if isinstance(net, LMSARLValue):
             _, w = net(rg, hg, mask, return_attention=True)
             return np.concatenate([[0.0], w[0].numpy()])
-        return net.graph.similarity(rg, hg, mask)[1][0, 0].numpy()
+        return net.graph.similarity(*net.graph_inputs(rg, hg), mask)[1][0, 0].numpy()
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -487,7 +535,7 @@ class ValueLearner:
         self.cfg, self.sim_cfg = train_cfg, sim_cfg
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
-        self.model_cfg = ValueModelConfig(policy=self.name)
+        self.model_cfg = ValueModelConfig(policy=self.name, value_input_frame=train_cfg.value_input_frame)
         self.step_discount = train_cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
         self.uses_predictor = self.name == "mp_rgl"
         values, predictors = [], []

@@ -25,6 +25,7 @@ from sg_dqn_nav.value_baselines import (
     load_value_checkpoint,
     local_map,
     make_lookahead,
+    translated_inputs,
 )
 
 torch.set_num_threads(1)
@@ -227,7 +228,13 @@ def test_a_value_learner_trains_through_the_one_trainer_and_resumes_exactly(poli
     train(TrainConfig(**{**cfg.to_dict(), "episodes": 2}), half, progress=False)
     state = torch.load(half / "train_state.pt", weights_only=False)
     state["train_config"]["episodes"] = 4  # continue the same run to 4 episodes
+    # a train state written before value_input_frame existed resumes as the goal-frame run it was
+    del state["train_config"]["value_input_frame"]
     torch.save(state, half / "train_state.pt")
+    if policy == "mp_rgl":
+        with pytest.raises(ValueError, match="value_input_frame 'goal' there, 'translated' now"):
+            train(TrainConfig(**{**cfg.to_dict(), "value_input_frame": "translated"}), half, resume=True,
+                  progress=False)
     train(cfg, half, resume=True, progress=False)
     a = load_value_checkpoint(tmp_path / "full" / "last.pt", expect_policy=policy)
     b = load_value_checkpoint(half / "last.pt", expect_policy=policy)
@@ -305,3 +312,64 @@ def test_a_seed_stack_computes_each_seed_as_its_own_network(net_class):
             alone = net_class(cfg)
             alone.load_state_dict(unstack_seed(stack, s))
             torch.testing.assert_close(stacked_out[s], alone(robot[s], humans[s], mask[s]), rtol=1e-5, atol=1e-5)
+
+
+def test_translated_inputs_are_the_reference_codes_trans_no_rotation():
+    """From a goal-frame state, ``translated_inputs`` gives what the SG-DQN code's ``trans_no_rotation`` computes
+    from the world-frame state (theta = pi/2, our simulator's robot): robot [theta, theta, vx, vy, radius, d_goal,
+    atan2(gy - py, gx - px), v_pref, theta], humans [px - px_r, py - py_r, vx, vy, radius], world axes."""
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        robot, humans = random_world_state(rng, 4)
+        robot[5:7] = rng.uniform(-4, 4, 2)  # goals in every direction, behind the robot too
+        rg, hg = to_goal_frame(torch.tensor(robot[None]), torch.tensor(humans[None]))
+        rt, ht = translated_inputs(rg, hg)
+        d = robot[5:7] - robot[0:2]
+        expected_robot = [math.pi / 2, math.pi / 2, robot[2], robot[3], robot[4], np.hypot(*d),
+                          math.atan2(d[1], d[0]), robot[7], math.pi / 2]
+        np.testing.assert_allclose(rt[0].numpy(), expected_robot, atol=1e-9)
+        expected_humans = humans.copy()
+        expected_humans[:, 0:2] -= robot[0:2]
+        np.testing.assert_allclose(ht[0].numpy(), expected_humans, atol=1e-9)
+
+
+def test_a_translated_mp_rgl_value_sees_world_axes_and_its_checkpoint_keeps_the_option(tmp_path):
+    """value_input_frame='translated' (an MP-RGL diagnostic) feeds the value graph world axes: V changes with a
+    rotation of the scene where the goal-frame V does not; the option travels in the checkpoint, the traced
+    predict() decides as the eager lookahead, and the other policies and bad names are refused."""
+    with pytest.raises(ValueError, match="mp_rgl only"):
+        TrainConfig(policy="lm_sarl", value_input_frame="translated")
+    with pytest.raises(ValueError, match="value_input_frame must be one of"):
+        TrainConfig(policy="mp_rgl", value_input_frame="world")
+    with pytest.raises(ValueError, match="MP-RGL option"):
+        ValueModelConfig(policy="lm_sarl", value_input_frame="translated")
+    learner = make_learner("mp_rgl", TrainConfig(policy="mp_rgl", value_input_frame="translated"), SIM, [3])
+    path = learner.save_seed_checkpoint(0, tmp_path / "translated.pt", SIM, {})
+    ck = load_value_checkpoint(path, expect_policy="mp_rgl")
+    assert ck.model_config.value_input_frame == "translated"
+    goal_net = MPRGLValue(ValueModelConfig(policy="mp_rgl"))
+    goal_net.load_state_dict(ck.value_net.state_dict())  # the same weights, fed the goal frame
+    rng = np.random.default_rng(12)
+    robot, humans = random_world_state(rng, 5)
+    a = 0.9
+    rot = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+    r2, h2 = robot.copy(), humans.copy()
+    r2[0:2], r2[2:4], r2[5:7] = rot @ robot[0:2], rot @ robot[2:4], rot @ robot[5:7]
+    h2[:, 0:2], h2[:, 2:4] = humans[:, 0:2] @ rot.T, humans[:, 2:4] @ rot.T
+    mask = torch.ones(1, 5, dtype=torch.bool)
+    values = {}
+    with torch.no_grad():
+        for name, (r, h) in {"scene": (robot, humans), "rotated": (r2, h2)}.items():
+            rg, hg = to_goal_frame(torch.tensor(r[None], dtype=torch.float32),
+                                   torch.tensor(h[None], dtype=torch.float32))
+            values[name] = (float(ck.value_net(rg, hg, mask)), float(goal_net(rg, hg, mask)))
+    assert values["scene"][1] == pytest.approx(values["rotated"][1], abs=1e-5)  # goal frame: invariant
+    assert abs(values["scene"][0] - values["rotated"][0]) > 1e-4  # world axes: not
+    assert values["scene"][0] != pytest.approx(values["scene"][1], abs=1e-4)  # the option changes what V sees
+    net = make_policy("mp_rgl", SIM, str(path))
+    for n in (3, 7):
+        robot, humans = random_world_state(rng, n)
+        net.predict(robot, humans)
+        r, h = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32)[None],
+                             torch.as_tensor(humans, dtype=torch.float32)[None])
+        assert net.last_action == int(net.lookahead.plan(r, h, torch.ones(1, n, dtype=torch.bool))[0])
