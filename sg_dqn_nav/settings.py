@@ -30,6 +30,16 @@ class PlannerConfig:
             raise ValueError(f"planning depth must be >= 0 and width >= 1, got d={self.depth}, k={self.width}")
 
 
+def check_value_input_frame(policy: str, frame: str) -> None:
+    """Raise ValueError unless ``frame`` is one of VALUE_INPUT_FRAMES and, if not 'goal', ``policy`` is mp_rgl
+    (TrainConfig and the MP-RGL network's ValueModelConfig check alike)."""
+    if frame not in VALUE_INPUT_FRAMES:
+        raise ValueError(f"value_input_frame must be one of {VALUE_INPUT_FRAMES}, got {frame!r}")
+    if frame != "goal" and policy != "mp_rgl":
+        raise ValueError(f"value_input_frame={frame!r} is an MP-RGL option: it applies to mp_rgl only, not {policy}, "
+                         "which takes the goal-aligned frame only")
+
+
 @dataclass
 class TrainConfig:
     """Hyperparameters (design_decisions.md §3; paper §III-E; reference code @29957a2)."""
@@ -90,10 +100,7 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.policy not in LEARNED_POLICIES:
             raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
-        if self.value_input_frame not in VALUE_INPUT_FRAMES:
-            raise ValueError(f"value_input_frame must be one of {VALUE_INPUT_FRAMES}, got {self.value_input_frame!r}")
-        if self.value_input_frame != "goal" and self.policy != "mp_rgl":
-            raise ValueError(f"value_input_frame={self.value_input_frame!r} applies to mp_rgl only, not {self.policy}")
+        check_value_input_frame(self.policy, self.value_input_frame)
         for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
                      "parallel_envs", "threads", "replay_capacity"):
             if getattr(self, name) < 1:

@@ -46,7 +46,8 @@ from crowd_sim_node.reward import compute_reward
 
 from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
-from .names import VALUE_INPUT_FRAMES, VALUE_POLICIES
+from .names import VALUE_POLICIES
+from .settings import check_value_input_frame
 from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
 
@@ -97,11 +98,7 @@ class ValueModelConfig:
     def __post_init__(self) -> None:
         if self.policy not in VALUE_POLICIES:
             raise ValueError(f"ValueModelConfig.policy must be one of {VALUE_POLICIES}, got {self.policy!r}")
-        if self.value_input_frame not in VALUE_INPUT_FRAMES:
-            raise ValueError(f"value_input_frame must be one of {VALUE_INPUT_FRAMES}, got {self.value_input_frame!r}")
-        if self.value_input_frame != "goal" and self.policy != "mp_rgl":
-            raise ValueError(f"value_input_frame {self.value_input_frame!r} is an MP-RGL option; {self.policy} "
-                             "takes the goal-aligned frame only")
+        check_value_input_frame(self.policy, self.value_input_frame)
 
     def to_dict(self) -> dict:
         return asdict(self)
