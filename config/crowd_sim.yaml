@@ -25,6 +25,10 @@ crowd_sim:
     frame_id: map               # world frame of the humans, the goal and the markers
     odom_frame_id: odom         # frame of the odometry pose (identical to the world frame here)
     base_frame_id: base_link    # the robot's body frame (odometry child frame, cmd_vel frame)
+    exit_flush_timeout: 10.0    # wall seconds the node waits, after its last episode, until every reliable
+                                # subscriber has acknowledged what it published, before it exits: a reader that lags
+                                # (a recorder on a loaded machine) still gets the last states and reports, which
+                                # nobody can resend once the node is gone; 0 = exit at once
     sim: ""                     # simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields,
                                 # reward.X, orca.X), as `sg-dqn-nav evaluate --sim`, e.g.
                                 # 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's defaults

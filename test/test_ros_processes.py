@@ -281,3 +281,47 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
     assert [message for _, message in groups[0][0]["skipped_bags"]] == [
         f"{partial_folders()[0]}: unfinished bag (the recorder was killed while writing it)"]
 
+
+
+def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
+    """The recorder is frozen (SIGSTOP) through a whole lockstep run and let go only after the simulator has
+    finished: the simulator, still waiting for its readers' acknowledgements, resends what the frozen reader
+    missed, and every bag is complete. (CI, with two trainings on the cores, once lost the last 7 states and
+    the report of a demo's last episode: the recorder lagged and the simulator had exited 0.5 s after it.)"""
+    with ros_context() as (_, domain):
+        env = _env(domain)
+        recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
+                                     f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
+                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        recorder_lines: list[str] = []
+        threading.Thread(target=lambda: recorder_lines.extend(recorder.stdout), daemon=True).start()
+        planner = subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
+                                    "lockstep:=true", "-p", "use_sim_time:=true"],
+                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
+                                "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"],
+                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        sim_lines: list[str] = []
+        threading.Thread(target=lambda: sim_lines.extend(sim.stdout), daemon=True).start()
+        try:
+            deadline = time.monotonic() + 60
+            while not any("first message (/odom," in line for line in recorder_lines):
+                assert time.monotonic() < deadline and sim.poll() is None, "".join(sim_lines + recorder_lines)
+                time.sleep(0.01)
+            recorder.send_signal(signal.SIGSTOP)  # from the first state on, it takes nothing
+            while not any("finished 3 episode(s)" in line for line in sim_lines):
+                assert time.monotonic() < deadline + 60 and sim.poll() is None, "".join(sim_lines)
+                time.sleep(0.05)
+            time.sleep(1.0)  # longer than the simulator used to wait before it exited
+            recorder.send_signal(signal.SIGCONT)
+            assert sim.wait(timeout=30) == 0, "".join(sim_lines)
+            recorder.send_signal(signal.SIGINT)
+            assert recorder.wait(timeout=30) == 0, "".join(recorder_lines)
+        finally:
+            _interrupt_all(sim, planner, recorder)
+    assert any("every subscriber acknowledged" in line for line in sim_lines), "".join(sim_lines)
+    bags = find_bags(tmp_path)
+    assert [custom_metadata(b)["case_id"] for b in bags] == ["0", "1", "2"], "".join(recorder_lines)
+    for bag in bags:
+        content = read_bag(bag, trajectory=False)
+        assert content.report is not None and len(content.steps) == content.report.steps

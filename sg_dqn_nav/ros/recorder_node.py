@@ -26,7 +26,7 @@ still open at shutdown), ``time``, ``steps``, ``recorder``.
 Each bag is written into ``<name>.partial/`` and renamed into place when complete, so a bag folder is
 whole or absent; an episode leaves the queue only once its bag is in place (a Ctrl-C during a write does
 not lose it). On SIGINT/SIGTERM the recorder first takes what the middleware still holds (until a 20 ms
-wait brings nothing, at most 1 s), then writes everything received (incomplete episode included) and
+wait brings nothing, at most 5 s), then writes everything received (incomplete episode included) and
 exits 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
 ``bag-metrics`` reports.
 """
@@ -342,7 +342,7 @@ class RecorderNode(Node):
             print(f"[{'WARN' if warn else 'INFO'}] [recorder]: {line}", file=sys.stderr)
 
 
-DRAIN_S = 1.0
+DRAIN_S = 5.0
 """At SIGINT/SIGTERM: take the queued messages (until a 20 ms wait brings nothing), at most this long."""
 
 

@@ -33,7 +33,9 @@ Stepping:
 The goal of the next episode is published (stamped with that episode's first stamp) as soon as an
 episode ends, before the next state, so that a planner never pairs a new state with an old goal.
 The node keeps ``use_sim_time`` false: it is the clock. After ``episodes`` episodes it logs the
-metrics table and :func:`main` returns 0.
+metrics table, waits (up to ``exit_flush_timeout`` wall seconds; Fast DDS answers on its ~3 s heartbeat)
+until every reliable subscriber has acknowledged what it published, so that a lagging recorder loses
+nothing, and :func:`main` returns 0.
 """
 from __future__ import annotations
 
@@ -105,6 +107,10 @@ class CrowdSimSettings:
     """frame of the odometry pose (identical to the world frame here)"""
     base_frame_id: str = "base_link"
     """the robot's body frame (odometry child frame, cmd_vel frame)"""
+    exit_flush_timeout: float = 10.0
+    """wall seconds the node waits, after its last episode, until every reliable subscriber has acknowledged
+    what it published, before it exits: a reader that lags (a recorder on a loaded machine) still gets the
+    last states and reports, which nobody can resend once the node is gone; 0 = exit at once"""
     sim: str = ""
     """simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields, reward.X, orca.X), as
     `sg-dqn-nav evaluate --sim`, e.g. 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's
@@ -113,7 +119,7 @@ class CrowdSimSettings:
     def __post_init__(self) -> None:
         require_one_of("scenario", self.scenario, SCENARIOS)
         require_one_of("phase", self.phase, PHASES)
-        for name in ("first_case", "wait_for_subscribers", "startup_timeout", "marker_period"):
+        for name in ("first_case", "wait_for_subscribers", "startup_timeout", "marker_period", "exit_flush_timeout"):
             require_non_negative(name, getattr(self, name))
         for name in ("episodes", "real_time_factor", "cmd_timeout"):
             require_positive(name, getattr(self, name))
@@ -339,14 +345,15 @@ class CrowdSimNode(Node):
             self._pub[name].publish(msg)
         self._sent_ns = self._wall.now().nanoseconds
 
-    def flush(self, timeout_s: float = 0.5) -> bool:
+    def flush(self, timeout_s: float) -> bool:
         """Wait up to ``timeout_s`` (wall, in total) until every reliable subscriber acknowledged what
-        was published. Best effort: publishing is synchronous (the data has already reached the
-        transport), and Fast DDS acknowledges only on its periodic heartbeat (about 3 s), so a
-        full wait would only delay the exit."""
-        deadline = self._wall.now().nanoseconds + int(timeout_s * 1e9)
+        was published; returns whether all did. Publishing only hands the data to the transport: a
+        reader that lags behind (a recorder under load) and lost a sample needs the writer alive to
+        resend it, so the node must not exit before the acknowledgements (a demo under CI load lost
+        the last 7 states and the report of its last episode when this wait was 0.5 s)."""
+        start = self._wall.now().nanoseconds
+        deadline = start + int(timeout_s * 1e9)
         ok = True
-        self.get_logger().debug(f"waiting up to {timeout_s} s for the readers' acknowledgements")
         for pub in self._pub.values():
             left = max(0, deadline - self._wall.now().nanoseconds)
             try:
@@ -355,13 +362,19 @@ class CrowdSimNode(Node):
                 if self.context.ok():
                     raise
                 return False  # Ctrl-C/SIGTERM while flushing: the context is gone, nothing more to wait for
+        waited = (self._wall.now().nanoseconds - start) / 1e9
+        if ok:
+            self.get_logger().info(f"every subscriber acknowledged in {waited:.2f} s")
+        else:
+            self.get_logger().warn(f"not every subscriber acknowledged within {timeout_s} s; exiting anyway")
         return ok
 
 
 def main(args: list[str] | None = None) -> int:
     def finished(node: CrowdSimNode) -> int:
         code = node.done.result() if node.done.done() else 0
-        node.flush()
+        if node.p.exit_flush_timeout > 0:
+            node.flush(node.p.exit_flush_timeout)
         return code
 
     return run_node("crowd_sim", CrowdSimNode, args, until=lambda node: node.done, on_done=finished)
