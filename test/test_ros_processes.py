@@ -41,6 +41,22 @@ def _interrupt_all(*procs: subprocess.Popen) -> None:
                 proc.kill()
                 proc.communicate()
 
+def _start_recorder(output_dir, env: dict) -> tuple[subprocess.Popen, list[str]]:
+    """The recorder process on sim time, and the list its output lines are collected into (by a thread)."""
+    recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
+                                 f"output_dir:={output_dir}", "-p", "use_sim_time:=true"],
+                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    lines: list[str] = []
+    threading.Thread(target=lambda: lines.extend(recorder.stdout), daemon=True).start()
+    return recorder, lines
+
+
+def _start_orca_planner(env: dict) -> subprocess.Popen:
+    """A lockstep ORCA planner process on sim time (its output discarded)."""
+    return subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
+                             "lockstep:=true", "-p", "use_sim_time:=true"],
+                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
 
 @pytest.mark.parametrize("name", NODE_EXECUTABLES + ("sg-dqn-nav-demo",))
 def test_ament_index_rule_finds_every_executable(name):
@@ -141,15 +157,8 @@ def test_a_killed_recorder_loses_at_most_the_episode_in_progress(tmp_path):
 
     with ros_context() as (context, domain):
         env = _env(domain)
-        recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
-                                     f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
-                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        recorder_lines: list[str] = []
-        reader = threading.Thread(target=lambda: recorder_lines.extend(recorder.stdout), daemon=True)
-        reader.start()
-        planner = subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
-                                    "lockstep:=true", "-p", "use_sim_time:=true"],
-                                   env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        recorder, recorder_lines = _start_recorder(tmp_path, env)
+        planner = _start_orca_planner(env)
         from rclpy.node import Node
 
         probe = Node("kill_probe", context=context)
@@ -290,14 +299,8 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
     the report of a demo's last episode: the recorder lagged and the simulator had exited 0.5 s after it.)"""
     with ros_context() as (_, domain):
         env = _env(domain)
-        recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
-                                     f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
-                                    env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        recorder_lines: list[str] = []
-        threading.Thread(target=lambda: recorder_lines.extend(recorder.stdout), daemon=True).start()
-        planner = subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
-                                    "lockstep:=true", "-p", "use_sim_time:=true"],
-                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        recorder, recorder_lines = _start_recorder(tmp_path, env)
+        planner = _start_orca_planner(env)
         sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
                                 "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"],
                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
