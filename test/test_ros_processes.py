@@ -41,14 +41,19 @@ def _interrupt_all(*procs: subprocess.Popen) -> None:
                 proc.kill()
                 proc.communicate()
 
-def _start_recorder(output_dir, env: dict) -> tuple[subprocess.Popen, list[str]]:
-    """The recorder process on sim time, and the list its output lines are collected into (by a thread)."""
-    recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
-                                 f"output_dir:={output_dir}", "-p", "use_sim_time:=true"],
-                                env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+def _start_collecting(args: list[str], env: dict) -> tuple[subprocess.Popen, list[str]]:
+    """A process, and the list its output lines (stdout and stderr) are collected into by a thread."""
+    proc = subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     lines: list[str] = []
-    threading.Thread(target=lambda: lines.extend(recorder.stdout), daemon=True).start()
-    return recorder, lines
+    threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True).start()
+    return proc, lines
+
+
+def _start_recorder(output_dir, env: dict) -> tuple[subprocess.Popen, list[str]]:
+    """The recorder process on sim time, and its output lines as they come."""
+    return _start_collecting([str(find_executable("recorder")), "--ros-args", "-p", f"output_dir:={output_dir}",
+                              "-p", "use_sim_time:=true"], env)
 
 
 def _start_orca_planner(env: dict) -> subprocess.Popen:
@@ -249,9 +254,7 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
         recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
                                      f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
                                     env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        planner = subprocess.Popen([str(find_executable("planner")), "--ros-args", "-p", "policy:=orca", "-p",
-                                    "lockstep:=true", "-p", "use_sim_time:=true"],
-                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        planner = _start_orca_planner(env)
         probe = Node("write_kill_probe", context=context)
         for name in (T.ODOM, T.HUMANS):  # the simulator also waits for this probe (3 subscribers)
             probe.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
@@ -291,7 +294,6 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
         f"{partial_folders()[0]}: unfinished bag (the recorder was killed while writing it)"]
 
 
-
 def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
     """The recorder is frozen (SIGSTOP) through a whole lockstep run and let go only after the simulator has
     finished: the simulator, still waiting for its readers' acknowledgements, resends what the frozen reader
@@ -301,11 +303,8 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
         env = _env(domain)
         recorder, recorder_lines = _start_recorder(tmp_path, env)
         planner = _start_orca_planner(env)
-        sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
-                                "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"],
-                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        sim_lines: list[str] = []
-        threading.Thread(target=lambda: sim_lines.extend(sim.stdout), daemon=True).start()
+        sim, sim_lines = _start_collecting([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
+                                            "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"], env)
         try:
             deadline = time.monotonic() + 60
             while not any("first message (/odom," in line for line in recorder_lines):
