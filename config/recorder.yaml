@@ -14,8 +14,9 @@ recorder:
       - crowd_sim/episode
       - cmd_vel
       - planner/info
-    split_grace: 2.0            # wall seconds after an episode report before its bag is written even if some of its
-                                # messages are still missing
+    split_grace: 5.0            # wall seconds after an episode report before its bag is written even if some of its
+                                # messages are still missing (longer than Fast DDS's 3 s heartbeat, on which a
+                                # reader that stalled gets what it missed)
     fast_bag_yaml: true         # write the bags' metadata.yaml and QoS strings with sg_dqn_nav.ros.bag_yaml (the
                                 # same documents, about 5x faster a bag than rosbags' ruamel.yaml); false = rosbags'
                                 # own ruamel.yaml

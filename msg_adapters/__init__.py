@@ -29,11 +29,11 @@ from .reports import (EpisodeReport, StepReport, diagnostic_values, from_diagnos
                       status_to_diagnostic_array, to_diagnostic_array)
 from .robot import (goal_to_pose_stamped, odometry_to_robot, pose_stamped_to_goal, quaternion_to_yaw,
                     robot_to_odometry, twist_to_velocity, velocity_to_twist, yaw_to_quaternion)
-from .stamps import ns_to_time, stamp_from_cdr, time_to_ns
+from .stamps import has_stamp, ns_to_time, stamp_from_cdr, time_to_ns
 
 __all__ = [
     "EpisodeReport", "HUMAN_FIELDS", "StepReport", "crowd_markers", "diagnostic_values", "from_diagnostic_array",
-    "goal_to_pose_stamped", "humans_to_pointcloud", "ns_to_time", "odometry_to_robot",
+    "goal_to_pose_stamped", "has_stamp", "humans_to_pointcloud", "ns_to_time", "odometry_to_robot",
     "pointcloud_to_humans", "pose_stamped_to_goal", "quaternion_to_yaw", "robot_to_odometry",
     "stamp_from_cdr", "status_to_diagnostic_array", "time_to_ns", "to_diagnostic_array", "twist_to_velocity",
     "velocity_to_twist",

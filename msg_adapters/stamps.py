@@ -53,6 +53,11 @@ def cdr_byte_order(raw, what: str = "") -> str:
     return "<" if raw[1] == 1 else ">"
 
 
+def has_stamp(msgtype: str) -> bool:
+    """Whether :func:`stamp_from_cdr` can find a stamp in messages of ``msgtype`` (e.g. not in a Twist)."""
+    return msgtype in STAMP_AT_START or msgtype == "visualization_msgs/msg/MarkerArray"
+
+
 def stamp_from_cdr(raw: bytes, msgtype: str) -> int | None:
     """The leading stamp of a CDR-serialized message in ns, or None if its type has none.
 

@@ -42,21 +42,33 @@ EPISODE = "crowd_sim/episode"
 PLANNER_INFO = "planner/info"
 PLANNER_MARKERS = "planner/markers"
 
-STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+RECORD_DEPTH = 1000
+"""History depth of every recorded topic's publisher (and of the recorder's subscriptions). A reliable writer
+resends what a reader missed only while it still holds it: a recorder that falls behind (CPU load) by up to
+this many messages per topic loses none of them. At depth 50 a recorder stalled through three lockstep
+episodes (CI, 2026-12-24) kept only the last 50 states; a keep-last writer never blocks, so the depth costs
+memory (~1 MB for the states), not the simulator's pace."""
+
+STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
-"""Robot and crowd state: reliable (the recorder must not drop a step), volatile (a late planner
+"""Robot and crowd state as published: reliable (the recorder must not drop a step), volatile (a late planner
 must not answer old states)."""
-CMD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+PLANNER_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                               durability=DurabilityPolicy.VOLATILE)
+"""The planner's subscription to the state: compatible with STATE_QOS, but a planner answers every state it
+takes, so a deep queue would only make one that fell behind answer older states."""
+CMD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
-"""Velocity commands (the usual cmd_vel profile: reliable, depth 10)."""
+"""Velocity commands: reliable, volatile, like the usual cmd_vel profile, but held as deep as the other
+recorded topics (the recorder records them)."""
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The latest value for late joiners (like nav2's map / amcl_pose profiles): goal, planner info."""
-REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
+REPORT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """Step and episode reports, which the metrics are computed from: a recorder that joins late still
 receives the last 1000."""
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 """Reliable publisher (rclpy's time source subscribes best-effort, depth 1; the recorder reliably)."""
 MARKER_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,

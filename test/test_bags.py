@@ -1,6 +1,7 @@
 """The recorder's bags: one per episode, readable by rosbags and by the mcap reader, holding every
 step, and giving back the simulator's own metrics exactly (``sg-dqn-nav bag-metrics``)."""
 import math
+import time
 
 import numpy as np
 import pytest
@@ -8,6 +9,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
+from rclpy.node import Node  # noqa: E402
 from crowd_sim_node.metrics import compute_metrics  # noqa: E402
 from sg_dqn_nav.ros.sim_node import CrowdSimNode  # noqa: E402
 from msg_adapters import topics as T  # noqa: E402
@@ -334,3 +336,48 @@ def test_a_recorded_episode_renders_from_its_bag(run, tmp_path):
     out = write(frames, tmp_path / "bag.gif")
     with Image.open(out) as gif:
         assert gif.n_frames == len(frames.states)
+
+
+def test_commands_are_filed_by_when_they_were_published_not_when_they_arrived(tmp_path, monkeypatch):
+    """A recorder that fell behind takes each topic's backlog in turn (in CI the stalled recorder got a whole
+    run's states before its commands). /cmd_vel has no header: each command goes to the bag of the state it
+    answers, by the DDS source timestamps, and an episode's bag waits until a command published after the next
+    episode's first /clock has come. The messages of a live run are fed to a second recorder with every
+    command last: its bags hold the same commands, steps + 1 per episode (the terminal state's answer too)."""
+    taken = []
+    real_on_message = RecorderNode._on_message
+
+    def taking(self, name, resolved, qos, raw, info):  # (rclpy passes the message info to a 2-argument callback)
+        taken.append((name, resolved, qos, raw, info))
+        real_on_message(self, name, resolved, qos, raw, info)
+
+    monkeypatch.setattr(RecorderNode, "_on_message", taking)
+    live_bags, records = _record(tmp_path / "live", EPISODES)
+    monkeypatch.setattr(RecorderNode, "_on_message", real_on_message)
+    backlog = sorted(taken, key=lambda args: args[0] == T.CMD_VEL)  # stable: every command after the rest
+    assert backlog != taken
+    with ros_context() as (context, _):
+        recorder = RecorderNode(context=context, parameter_overrides=params(output_dir=str(tmp_path / "late"),
+                                                                           use_sim_time=True, split_grace=60.0))
+        planner = Node("a_planner", context=context)  # still publishing: the recorder waits for its commands
+        planner.create_publisher(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, T.CMD_QOS)
+        deadline = time.monotonic() + 10
+        while recorder.count_publishers(f"/{T.CMD_VEL}") < 1:
+            assert time.monotonic() < deadline, "the recorder never saw the command publisher"
+            time.sleep(0.01)
+        written_before_commands = None
+        for args in backlog:
+            if args[0] == T.CMD_VEL and written_before_commands is None:
+                written_before_commands = len(recorder.bags)
+            recorder._on_message(*args)
+        late_bags = recorder.close()
+        for node in (recorder, planner):
+            node.destroy_node()
+    assert written_before_commands == 0  # no bag was written before its commands came
+    assert len(late_bags) == len(live_bags) == EPISODES
+    commands = [[read_bag(bag, trajectory=False).counts[f"/{T.CMD_VEL}"] for bag in sorted(bags)]
+                for bags in (late_bags, live_bags)]
+    assert commands[0] == commands[1]
+    steps = [len(record.rewards) for record in records]
+    # _record closes once the last episode is in, maybe before the answer to its terminal state
+    assert commands[0][:-1] == [n + 1 for n in steps[:-1]] and commands[0][-1] in (steps[-1], steps[-1] + 1)

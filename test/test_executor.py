@@ -1,6 +1,8 @@
 """LeanExecutor (sg_dqn_nav/ros/executor.py) runs what rclpy's SingleThreadedExecutor runs, for every kind of
 entity our nodes have, and hands the rest to rclpy. One rclpy Context and ROS_DOMAIN_ID per test; bounded spins,
 no sleeps."""
+import os
+import signal
 import threading
 import time
 
@@ -9,6 +11,7 @@ import pytest
 pytest.importorskip("rclpy")
 
 from rcl_interfaces.srv import GetParameters  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -17,7 +20,7 @@ from rclpy.task import Future  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from sg_dqn_nav.ros.executor import LeanExecutor  # noqa: E402
-from sg_dqn_nav.ros.spin import EXECUTOR_ENV, run_node  # noqa: E402
+from sg_dqn_nav.ros.spin import EXECUTOR_ENV, _spin_then_drain, run_node  # noqa: E402
 from sg_dqn_nav.ros.testing import ros_context, spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -208,3 +211,31 @@ def test_an_unknown_executor_choice_is_one_line_and_exit_2(monkeypatch, capsys):
     assert run_node("planner", lambda: pytest.fail("no node is built"), []) == 2
     err = capsys.readouterr().err
     assert "SG_DQN_NAV_EXECUTOR='fastest'" in err and "lean" in err and "Traceback" not in err
+
+
+def test_the_drain_at_sigint_takes_every_queued_message_though_a_timer_fires_between_them(context):
+    """At SIGINT a node with ``drain`` (the recorder) keeps taking messages until none came for the quiet
+    period. A timer callback is not the end of the queue: the first drain stopped at the first spin that took
+    no message, which a 0.2 s timer made likely, and lost the last episode reports of a lagging recorder."""
+    reliable = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+    sender, recorder = Node("sender", context=context), Node("recorder", context=context)
+    received = []
+    recorder.create_subscription(String, "t", lambda m: received.append(m.data), reliable)
+    interrupted = []
+
+    def tick():  # always ready (1 ms): without the fix the drain ends at the first tick
+        if not interrupted:
+            interrupted.append(True)
+            os.kill(os.getpid(), signal.SIGINT)
+
+    recorder.create_timer(0.001, tick)
+    pub = sender.create_publisher(String, "t", reliable)
+    deadline = time.monotonic() + 10
+    while pub.get_subscription_count() < 1:
+        assert time.monotonic() < deadline, "the subscription never matched"
+        time.sleep(0.01)
+    for i in range(300):
+        pub.publish(String(data=str(i)))
+    assert pub.wait_for_all_acked(Duration(seconds=10))  # all 300 wait in the recorder's reader
+    _spin_then_drain(recorder, lambda node: len(received), lambda node: False, drain_s=10.0)
+    assert interrupted and received == [str(i) for i in range(300)]

@@ -297,8 +297,10 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
 def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
     """The recorder is frozen (SIGSTOP) through a whole lockstep run and let go only after the simulator has
     finished: the simulator, still waiting for its readers' acknowledgements, resends what the frozen reader
-    missed, and every bag is complete. (CI, with two trainings on the cores, once lost the last 7 states and
-    the report of a demo's last episode: the recorder lagged and the simulator had exited 0.5 s after it.)"""
+    missed, and every bag is complete, every state and command in it. (CI, with two trainings on the cores,
+    once lost the last 7 states and the report of a demo's last episode: the recorder lagged and the simulator
+    had exited 0.5 s after it. Then CI lost two episodes' reports and most states of this test: the
+    publishers held 50 states (now RECORD_DEPTH) and the recorder's drain stopped at its timer.)"""
     with ros_context() as (_, domain):
         env = _env(domain)
         recorder, recorder_lines = _start_recorder(tmp_path, env)
@@ -307,10 +309,12 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
                                             "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"], env)
         try:
             deadline = time.monotonic() + 60
-            while not any("first message (/odom," in line for line in recorder_lines):
+            # Volatile topics reach only the readers matched when they are published: freeze it once it has
+            # matched the planner too (its first command), so that everything after is owed to it.
+            while not any("first message (/cmd_vel" in line for line in recorder_lines):
                 assert time.monotonic() < deadline and sim.poll() is None, "".join(sim_lines + recorder_lines)
                 time.sleep(0.01)
-            recorder.send_signal(signal.SIGSTOP)  # from the first state on, it takes nothing
+            recorder.send_signal(signal.SIGSTOP)  # from the first command on, it takes nothing
             while not any("finished 3 episode(s)" in line for line in sim_lines):
                 assert time.monotonic() < deadline + 60 and sim.poll() is None, "".join(sim_lines)
                 time.sleep(0.05)
@@ -327,3 +331,6 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
     for bag in bags:
         content = read_bag(bag, trajectory=False)
         assert content.report is not None and len(content.steps) == content.report.steps
+        states = content.report.steps + 1  # the start and one per step
+        assert content.counts["/odom"] == content.counts["/humans"] == content.counts["/clock"] == states, bag
+        assert content.counts["/cmd_vel"] >= content.report.steps, bag

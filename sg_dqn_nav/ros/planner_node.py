@@ -2,8 +2,8 @@
 
 Subscribes (QoS profiles from :mod:`msg_adapters.topics`):
 
-- ``/odom`` nav_msgs/Odometry, STATE_QOS: robot pose (world frame ``odom``/``map``), twist in ``base_link``.
-- ``/humans`` sensor_msgs/PointCloud2, STATE_QOS: the crowd (fields x, y, vx, vy, radius, id).
+- ``/odom`` nav_msgs/Odometry, PLANNER_STATE_QOS: robot pose (world frame ``odom``/``map``), twist in ``base_link``.
+- ``/humans`` sensor_msgs/PointCloud2, PLANNER_STATE_QOS: the crowd (fields x, y, vx, vy, radius, id).
 - ``/goal_pose`` geometry_msgs/PoseStamped, LATCHED_QOS: the goal; a new goal resets the policy.
 
 Publishes:
@@ -182,8 +182,9 @@ class PlannerNode(Node):
         self._attention_pub = self.create_publisher(T.TOPICS[T.PLANNER_MARKERS].msg_type, T.PLANNER_MARKERS,
                                                     T.MARKER_QOS)
         # Raw, read by msg_adapters.cdr: the same fields as rclpy's messages in a tenth of the time (lockstep 1.09x)
-        self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom_raw, T.STATE_QOS, raw=True)
-        self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw, T.STATE_QOS, raw=True)
+        self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom_raw, T.PLANNER_STATE_QOS, raw=True)
+        self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw, T.PLANNER_STATE_QOS,
+                                 raw=True)
         self.create_subscription(T.TOPICS[T.GOAL].msg_type, T.GOAL, self._on_goal, T.LATCHED_QOS)
 
         self._odom = self._humans = None          # latest messages

@@ -7,8 +7,11 @@ Subscribes, with ``raw=True`` (the serialized bytes go to the bag untouched), to
 history depth of at least 1000. Publishes nothing.
 
 **Splitting.** Every message is filed by its sim-time stamp: the header stamp read from the raw CDR
-(:func:`msg_adapters.stamp_from_cdr`), or, for messages without one (``/cmd_vel``), the latest
-``/clock`` the recorder has received (the node clock if there is no ``/clock``). A stamped
+(:func:`msg_adapters.stamp_from_cdr`), or, for messages without one (``/cmd_vel``), the stamp of the last
+``/clock`` *published* before it (by the DDS source timestamps, so a recorder that fell behind and takes a
+backlog of several topics in any order still files each command under the state it answers; across hosts
+this assumes synchronised clocks). Such a message waits until a later ``/clock`` has arrived (or the bag is
+written); with no ``/clock`` received at all it is filed under the node clock at arrival. A stamped
 message identical to the previous one on its topic (a lockstep simulator's resend of an
 unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages
 are stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the
@@ -25,13 +28,14 @@ still open at shutdown), ``time``, ``steps``, ``recorder``.
 
 Each bag is written into ``<name>.partial/`` and renamed into place when complete, so a bag folder is
 whole or absent; an episode leaves the queue only once its bag is in place (a Ctrl-C during a write does
-not lose it). On SIGINT/SIGTERM the recorder first takes what the middleware still holds (until a 20 ms
-wait brings nothing, at most 5 s), then writes everything received (incomplete episode included) and
-exits 0. A SIGKILL loses what was not yet written and may leave a ``.partial`` folder, which
-``bag-metrics`` reports.
+not lose it). On SIGINT/SIGTERM the recorder first takes what the middleware still holds (until 20 ms
+pass without a message and no reported episode is known to lack messages, at most 5 s), then writes
+everything received (incomplete episode included) and exits 0. A SIGKILL loses what was not yet written
+and may leave a ``.partial`` folder, which ``bag-metrics`` reports.
 """
 from __future__ import annotations
 
+import bisect
 import shutil
 import signal
 import sys
@@ -46,7 +50,8 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 
-from msg_adapters import EpisodeReport, StepReport, diagnostic_values, from_diagnostic_array, stamp_from_cdr
+from msg_adapters import (EpisodeReport, StepReport, diagnostic_values, from_diagnostic_array, has_stamp,
+                          stamp_from_cdr)
 from msg_adapters import topics as T
 
 from .. import __version__
@@ -56,7 +61,6 @@ from ..schema import require_positive
 from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
-RECORD_DEPTH = 1000
 
 
 def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
@@ -64,6 +68,9 @@ def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
     if old not in text:
         raise RuntimeError(f"{metadata} does not name its storage file {old}")
     metadata.write_text(text.replace(old, new))
+
+CLOCKS_KEPT = 4096
+"""/clock messages kept to file commands by (~17 min of sim time at 0.25 s; an episode waits at most split_grace)."""
 
 CONFIG_HEADER = """\
 recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults, generated from RecorderSettings
@@ -81,9 +88,9 @@ class RecorderSettings:
     """policy name for the bags' metadata; '' = read it from /planner/info"""
     topics: tuple[str, ...] = tuple(T.RECORDED_TOPICS)
     """topics to record (names of msg_adapters.topics.TOPICS)"""
-    split_grace: float = 2.0
+    split_grace: float = 5.0
     """wall seconds after an episode report before its bag is written even if some of its messages are still
-    missing"""
+    missing (longer than Fast DDS's 3 s heartbeat, on which a reader that stalled gets what it missed)"""
     fast_bag_yaml: bool = True
     """write the bags' metadata.yaml and QoS strings with sg_dqn_nav.ros.bag_yaml (the same documents, about
     5x faster a bag than rosbags' ruamel.yaml); false = rosbags' own ruamel.yaml"""
@@ -140,6 +147,14 @@ class RecorderNode(Node):
         self._seq = 0
         self._received = 0
         self._clock_ns: int | None = None
+        self._clock_sources: list[tuple[int, int]] = []
+        """(DDS source timestamp, sim stamp) of the latest /clock messages received (CLOCKS_KEPT to twice that)."""
+        self._unstamped: list[tuple[int, _Message]] = []
+        """Messages without a header (source timestamp, message with stamp -1), waiting for a later /clock."""
+        self._unstamped_source: dict[str, int] = {}
+        """Per topic without a header: the source timestamp of its latest message."""
+        self._headerless = {name for name in p.topics if not has_stamp(T.TOPICS[name].type_name)}
+        """The recorded topics whose type has no stamp (``/cmd_vel``)."""
         self._last_raw: dict[str, bytes] = {}  # the last message per topic, to drop resends
         self._episodes_written = 0
         self.steps_received = 0
@@ -154,7 +169,7 @@ class RecorderNode(Node):
             spec = T.TOPICS[name]
             resolved = self.resolve_topic_name(name)
             self._names[name] = resolved
-            qos = QoSProfile(history=spec.qos.history, depth=max(spec.qos.depth, RECORD_DEPTH),
+            qos = QoSProfile(history=spec.qos.history, depth=max(spec.qos.depth, T.RECORD_DEPTH),
                              reliability=spec.qos.reliability, durability=spec.qos.durability)
             self.create_subscription(spec.msg_type, name, partial(self._on_message, name, resolved, spec.qos),
                                      qos, raw=True)
@@ -162,22 +177,39 @@ class RecorderNode(Node):
         self.get_logger().info(f"recording {len(p.topics)} topics into {self.output_dir.resolve()}")
 
     # ------------------------------------------------------------ receiving
-    def _on_message(self, name: str, resolved: str, qos: QoSProfile, raw: bytes) -> None:
+    def _on_message(self, name: str, resolved: str, qos: QoSProfile, raw: bytes, info: dict) -> None:
         self._received += 1
         spec = T.TOPICS[name]
         try:
             stamp = stamp_from_cdr(raw, spec.type_name)
         except ValueError as exc:
-            self.get_logger().warn(f"{resolved}: {exc}; filed under the current time", throttle_duration_sec=5.0)
+            self.get_logger().warn(f"{resolved}: {exc}; filed by the /clock before it", throttle_duration_sec=5.0)
             stamp = None
         if name == T.CLOCK and stamp is not None:
             if self._clock_ns is not None and stamp < self._clock_ns:
                 self.get_logger().warn("/clock went back (simulator restarted?): closing what was recorded")
                 self._write_all()
                 self._high_water.clear()
+                self._clock_sources.clear()  # the waiting commands were filed by _write_all
+                self._unstamped_source.clear()
             self._clock_ns = stamp
+            self._clock_sources.append((info["source_timestamp"], stamp))
+            if len(self._clock_sources) > 2 * CLOCKS_KEPT:
+                del self._clock_sources[:-CLOCKS_KEPT]
+            self._file_unstamped()
+        if stamp is None and self._clock_sources:
+            self._seq += 1
+            self._unstamped.append((info["source_timestamp"],
+                                    _Message(-1, self._seq, resolved, spec.type_name, qos, bytes(raw))))
+            if name not in self._unstamped_source and name not in self._high_water:  # once per topic
+                self.get_logger().info(f"first message ({resolved}, filed by /clock)")
+            if name in self._headerless:
+                self._unstamped_source[name] = info["source_timestamp"]
+            self._file_unstamped()
+            self._finalize()
+            return
         if stamp is None:
-            stamp = self._clock_ns if self._clock_ns is not None else self.get_clock().now().nanoseconds
+            stamp = self.get_clock().now().nanoseconds
         elif self._last_raw.get(name) == raw:
             return  # a lockstep simulator's resend of an unanswered state
         self._last_raw[name] = bytes(raw)
@@ -192,6 +224,56 @@ class RecorderNode(Node):
         elif name in (T.EPISODE, T.PLANNER_INFO):
             self._parse_report(name, raw)
         self._finalize()
+
+    def _file_unstamped(self, force: bool = False) -> None:
+        """Give each waiting message without a header the stamp of the last /clock published before it, once a
+        /clock published after it has arrived (every clock before it has then arrived too: one topic is
+        delivered in order), or at once if ``force`` (a bag is being written: what has not arrived by then is
+        not coming)."""
+        if not self._unstamped:
+            return
+        waiting = []
+        for source_ns, message in self._unstamped:
+            if not force and self._clock_sources[-1][0] <= source_ns:
+                waiting.append((source_ns, message))
+                continue
+            before = bisect.bisect_right(self._clock_sources, source_ns, key=lambda c: c[0]) - 1  # -1: before all
+            message.stamp_ns = self._clock_sources[max(before, 0)][1]
+            self._pending.append(message)
+        self._unstamped = waiting
+
+    def _commands_in(self, closing: _Closing) -> bool:
+        """Every topic without a header (``/cmd_vel``) that is still published has delivered a message published
+        after the first /clock past the episode's end, so all its messages of the episode are in (one topic is
+        delivered in order). The next episode's first state does not say so: a recorder that fell behind takes
+        the backlogs of the topics in any order, and filed the last commands of an episode into the next bag."""
+        if self._unstamped_after(None):
+            return True  # nobody publishes them
+        boundary = self._clock_after(closing.report.end_ns)
+        return boundary is not None and self._unstamped_after(boundary)
+
+    def _clock_after(self, end_ns: int) -> int | None:
+        """Source timestamp of the first /clock received stamped after ``end_ns``, or None."""
+        after_end = bisect.bisect_right(self._clock_sources, end_ns, key=lambda c: c[1])
+        return self._clock_sources[after_end][0] if after_end < len(self._clock_sources) else None
+
+    def _unstamped_after(self, source_ns: int | None) -> bool:
+        """Each topic without a header has no publisher or has delivered a message published after
+        ``source_ns`` (None: only the first)."""
+        return all(self.count_publishers(self._names[name]) == 0
+                   or (source_ns is not None and self._unstamped_source.get(name, -1) > source_ns)
+                   for name in self._headerless)
+
+    @property
+    def known_gaps(self) -> bool:
+        """Some reported episode is known to lack messages that are on their way: step reports or states short
+        of its report, or commands published before the next episode's first /clock. The drain at SIGINT goes on
+        while this holds (Fast DDS resends what a stalled reader missed on its writers' ~3 s heartbeats)."""
+        for closing in self._closing:
+            boundary = self._clock_after(closing.report.end_ns)
+            if not self._has_all(closing) or (boundary is not None and not self._unstamped_after(boundary)):
+                return True
+        return False
 
     def _parse_report(self, name: str, raw: bytes) -> None:
         try:
@@ -234,7 +316,7 @@ class RecorderNode(Node):
         before publishing the next state)."""
         r = closing.report
         begun = any(self._high_water.get(name, -1) > r.end_ns for name in (T.CLOCK, T.ODOM))
-        return begun and self._has_all(closing) and self._policy_known()
+        return begun and self._has_all(closing) and self._commands_in(closing) and self._policy_known()
 
     def _policy_known(self) -> bool:
         """The bag's ``policy`` metadata is known: the parameter, a ``/planner/info`` received, or no planner
@@ -269,6 +351,8 @@ class RecorderNode(Node):
             late = self._wall.now().nanoseconds - closing.since_ns > self.p.split_grace * 1e9
             if not (force or late or self._complete(closing)):
                 return
+            if force or late:
+                self._file_unstamped(force=True)
             if not self._has_all(closing):
                 self._say(f"case {closing.report.case_id}: some of its step reports or states never arrived; "
                           "writing the bag without them", warn=True)
@@ -289,6 +373,7 @@ class RecorderNode(Node):
         return self.bags
 
     def _write_all(self) -> None:
+        self._file_unstamped(force=True)
         self._finalize(force=True)
         if self._pending:
             step = self._last_step_report()
@@ -343,12 +428,13 @@ class RecorderNode(Node):
 
 
 DRAIN_S = 5.0
-"""At SIGINT/SIGTERM: take the queued messages (until a 20 ms wait brings nothing), at most this long."""
+"""At SIGINT/SIGTERM: take the queued messages (until 20 ms pass without one and no reported episode is known
+to lack messages), at most this long."""
 
 
 def main(args: list[str] | None = None) -> int:
     return run_node("recorder", RecorderNode, args, on_exit=lambda node: node.close(),
-                    drain=(lambda node: node.messages_received, DRAIN_S))
+                    drain=(lambda node: node.messages_received, lambda node: node.known_gaps, DRAIN_S))
 
 
 if __name__ == "__main__":

@@ -66,10 +66,14 @@ def spin(node: Node, until: Future | None = None) -> None:
         executor.shutdown()
 
 
-def _spin_then_drain(node: Node, received: Callable[[Node], int], drain_s: float, quiet_s: float = 0.02) -> None:
-    """Spin until SIGINT/SIGTERM, then take what the middleware still holds: until a wait of ``quiet_s``
-    brings nothing new (or ``drain_s`` passed, for a publisher that never pauses). The signals only set a
-    flag (rclpy's own handlers are off, so the context stays valid while draining)."""
+def _spin_then_drain(node: Node, received: Callable[[Node], int], missing: Callable[[Node], bool], drain_s: float,
+                     quiet_s: float = 0.02) -> None:
+    """Spin until SIGINT/SIGTERM, then take what the middleware still holds: until ``quiet_s`` has passed
+    without a new message and ``missing(node)`` (messages known to be on their way) is false, or ``drain_s``
+    passed (a publisher that never pauses, a resend that never comes). The signals only set a
+    flag (rclpy's own handlers are off, so the context stays valid while draining). A callback that is not a
+    message (the recorder's 0.2 s timer) does not end the drain: ending it on the first spin that took no
+    message lost the last two episode reports of a recorder that had fallen behind (CI, 2026-12-24)."""
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set()) for sig in (signal.SIGINT, signal.SIGTERM)}
     executor = make_executor(node.context)
@@ -77,11 +81,14 @@ def _spin_then_drain(node: Node, received: Callable[[Node], int], drain_s: float
     try:
         while not stop.is_set() and node.context.ok():
             executor.spin_once(timeout_sec=0.1)
-        start = time.monotonic()
+        start = last_message = time.monotonic()
+        count = received(node)
         while node.context.ok() and time.monotonic() - start < drain_s:
-            count = received(node)
             executor.spin_once(timeout_sec=quiet_s)
-            if received(node) == count:
+            now = time.monotonic()
+            if received(node) != count:
+                count, last_message = received(node), now
+            elif now - last_message >= quiet_s and not missing(node):
                 break  # the queues are empty
     finally:
         executor.remove_node(node)
@@ -93,15 +100,16 @@ def _spin_then_drain(node: Node, received: Callable[[Node], int], drain_s: float
 def run_node(name: str, make_node: Callable[[], Node], args: list[str] | None = None,
              until: Callable[[Node], Future] | None = None, on_done: Callable[[Node], int] | None = None,
              on_exit: Callable[[Node], None] | None = None, user_errors: tuple[type[Exception], ...] = (),
-             drain: tuple[Callable[[Node], int], float] | None = None) -> int:
+             drain: tuple[Callable[[Node], int], Callable[[Node], bool], float] | None = None) -> int:
     """The Jazzy ``main`` shape shared by every executable: init, build, spin, exit 0 on Ctrl-C/SIGTERM.
 
     :param until: the future that ends the spin (default: spin until shutdown).
     :param on_done: after a spin that ended by itself, returns the exit code.
     :param on_exit: always run before the node is destroyed (e.g. close a bag).
     :param user_errors: exceptions reported as one line with exit code 2, like an invalid parameter.
-    :param drain: (messages received so far, seconds): on SIGINT/SIGTERM keep taking messages until it stops
-        changing (at most that long) before ``on_exit`` (the recorder: nothing DDS still holds is lost).
+    :param drain: (messages received so far, messages known to be missing, seconds): on SIGINT/SIGTERM keep
+        taking messages until the count stops changing and nothing is known to be missing (at most that long)
+        before ``on_exit`` (the recorder: nothing DDS still holds or resends is lost).
     :return: the process exit code.
     """
     try:
