@@ -29,7 +29,7 @@ When it decides (one decision per state, i.e. per 0.25 s step):
   (``resent_states``).
 - **Watchdog** (steady wall clock, so it fires even when a dead simulator stops ``/clock``): when no
   new state has arrived for ``state_timeout`` s since the last state or command, it publishes a zero
-  Twist (again every ``state_timeout`` s while stale). In lockstep it only logs: the simulator does
+  Twist (again every ``state_timeout`` s while stale). In lockstep it only logs (info): the simulator does
   not move without a command, and an unrequested command would be taken as the answer to the next
   state.
 
@@ -357,9 +357,11 @@ class PlannerNode(Node):
         if self._goal is None and max(self._odom_ns, self._humans_ns) > self._answered_ns:
             self._answer()  # the state waited state_timeout for a goal: answer it (zero velocity)
             return
-        if not self._stale:
-            self.get_logger().warn(f"no state for {age:.2f} s (wall): "
-                                   + ("waiting (lockstep)" if self.p.lockstep else "publishing zero velocity"))
+        if not self._stale and self.p.lockstep:
+            # the simulator sets the pace (it pauses while it flushes at its exit): news, not a fault
+            self.get_logger().info(f"no state for {age:.2f} s (wall): waiting (lockstep)")
+        elif not self._stale:
+            self.get_logger().warn(f"no state for {age:.2f} s (wall): publishing zero velocity")
         self._stale = True
         self._last_activity = self._wall.now().nanoseconds
         if not self.p.lockstep:
