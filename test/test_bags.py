@@ -381,3 +381,26 @@ def test_commands_are_filed_by_when_they_were_published_not_when_they_arrived(tm
     steps = [len(record.rewards) for record in records]
     # _record closes once the last episode is in, maybe before the answer to its terminal state
     assert commands[0][:-1] == [n + 1 for n in steps[:-1]] and commands[0][-1] in (steps[-1], steps[-1] + 1)
+
+
+def test_without_clock_recorded_commands_are_filed_by_arrival_and_hold_back_no_bag(tmp_path):
+    """With /clock left out of ``topics`` there is no publication order to file a command by: commands are
+    filed under the node's time at arrival, and a finished episode's bag is written without waiting for a
+    command after the next episode's first /clock (it waited the whole split_grace)."""
+    topics = [name for name in T.RECORDED_TOPICS if name != T.CLOCK]
+    with ros_context() as (context, _):
+        simulator = CrowdSimNode(context=context, parameter_overrides=params(
+            lockstep=True, episodes=EPISODES, wait_for_subscribers=2))
+        planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True,
+                                                                          use_sim_time=True))
+        recorder = RecorderNode(context=context, parameter_overrides=params(
+            output_dir=str(tmp_path), use_sim_time=True, split_grace=60.0, topics=topics))
+        executor = executor_with(context, simulator, planner, recorder)
+        assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
+        spin_until(executor, lambda: (tmp_path / "simple_test_case0000").is_dir(), timeout_s=10,
+                   what="the first bag, long before split_grace")
+        bags = recorder.close()
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    counts = [read_bag(bag, trajectory=False).counts for bag in sorted(bags)]
+    assert len(bags) == EPISODES and all("/clock" not in c and c["/cmd_vel"] >= c["/odom"] - 1 for c in counts)

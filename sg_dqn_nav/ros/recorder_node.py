@@ -11,7 +11,7 @@ history depth of at least 1000. Publishes nothing.
 ``/clock`` *published* before it (by the DDS source timestamps, so a recorder that fell behind and takes a
 backlog of several topics in any order still files each command under the state it answers; across hosts
 this assumes synchronised clocks). Such a message waits until a later ``/clock`` has arrived (or the bag is
-written); with no ``/clock`` received at all it is filed under the node clock at arrival. A stamped
+written); with ``/clock`` not recorded (or none received yet) it is filed under the node clock at arrival. A stamped
 message identical to the previous one on its topic (a lockstep simulator's resend of an
 unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages
 are stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the
@@ -247,8 +247,8 @@ class RecorderNode(Node):
         after the first /clock past the episode's end, so all its messages of the episode are in (one topic is
         delivered in order). The next episode's first state does not say so: a recorder that fell behind takes
         the backlogs of the topics in any order, and filed the last commands of an episode into the next bag."""
-        if self._unstamped_after(None):
-            return True  # nobody publishes them
+        if T.CLOCK not in self._names or self._unstamped_after(None):
+            return True  # filed by arrival (no /clock recorded), or nobody publishes them
         boundary = self._clock_after(closing.report.end_ns)
         return boundary is not None and self._unstamped_after(boundary)
 
