@@ -11,14 +11,15 @@ history depth of at least 1000. Publishes nothing.
 ``/clock`` *published* before it (by the DDS source timestamps, so a recorder that fell behind and takes a
 backlog of several topics in any order still files each command under the state it answers; across hosts
 this assumes synchronised clocks). Such a message waits until a later ``/clock`` has arrived (or the bag is
-written); with ``/clock`` not recorded (or none received yet) it is filed under the node clock at arrival. A stamped
-message identical to the previous one on its topic (a lockstep simulator's resend of an
-unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages
-are stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the
-bag is written once the episode is complete (every step report received, ``/clock``, ``/odom``,
-``/humans`` seen up to ``end_ns`` (markers, throttled for display, are not awaited), the next episode
-begun, and the policy known if a planner publishes ``/planner/info``), or ``split_grace`` wall
-seconds after the report, or at shutdown. Messages stamped later wait for the next episode's bag.
+written); with ``/clock`` not recorded (or none received yet) it is filed under the node clock at arrival.
+A stamped message identical to the previous one on its topic (a lockstep simulator's resend of an
+unanswered state) is dropped. An ``/crowd_sim/episode`` report closes the episode whose messages are
+stamped up to its ``end_ns``. Since messages of different topics may arrive in any order, the bag is
+written once the episode is complete (every step report received, ``/clock``, ``/odom``, ``/humans`` seen
+up to ``end_ns`` (markers, throttled for display, are not awaited), the next episode begun, a command
+published after the next episode's first ``/clock`` received if ``/cmd_vel`` has a publisher, and the
+policy known if a planner publishes ``/planner/info``), or ``split_grace`` wall seconds after the report,
+or at shutdown. Messages stamped later wait for the next episode's bag.
 
 **Bags.** ``<output_dir>/<scenario>_<phase>_case<id>/`` (``_1``, ``_2``... if taken), written with
 rosbags ``Writer(version=9, storage_plugin=MCAP)``, readable by Jazzy's ``ros2 bag``, rosbags and the
