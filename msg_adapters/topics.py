@@ -14,7 +14,7 @@ topic (resolved)            type                             publisher         Q
 /crowd_sim/markers          visualization_msgs/MarkerArray   crowd_sim         MARKER_QOS
 /crowd_sim/step             diagnostic_msgs/DiagnosticArray  crowd_sim         REPORT_QOS
 /crowd_sim/episode          diagnostic_msgs/DiagnosticArray  crowd_sim         REPORT_QOS
-/cmd_vel                    geometry_msgs/Twist              planner           CMD_QOS
+/cmd_vel                    geometry_msgs/Twist              planner           CMD_QOS (transient local)
 /planner/info               diagnostic_msgs/DiagnosticArray  planner           LATCHED_QOS
 /planner/markers            visualization_msgs/MarkerArray   planner           MARKER_QOS
 ==========================  ===============================  ================  ======================
@@ -58,9 +58,15 @@ PLANNER_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliab
 """The planner's subscription to the state: compatible with STATE_QOS, but a planner answers every state it
 takes, so a deep queue would only make one that fell behind answer older states."""
 CMD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECORD_DEPTH, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.VOLATILE)
-"""Velocity commands: reliable, volatile, like the usual cmd_vel profile, but held as deep as the other
-recorded topics (the recorder records them)."""
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+"""Velocity commands as published: reliable, held as deep as the other recorded topics, and transient-local so
+that a recorder which matches the planner late (discovery under load: in CI, 3 s after a 3-episode run had
+ended) still receives every command. Volatile readers (the simulator, a robot base) match it and get no old
+ones."""
+SIM_CMD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+"""The simulator's subscription to the commands (the usual cmd_vel profile: reliable, volatile, depth 10):
+a simulator started after the planner must not take the planner's old commands for answers."""
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 """The latest value for late joiners (like nav2's map / amcl_pose profiles): goal, planner info."""

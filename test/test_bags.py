@@ -404,3 +404,30 @@ def test_without_clock_recorded_commands_are_filed_by_arrival_and_hold_back_no_b
             node.destroy_node()
     counts = [read_bag(bag, trajectory=False).counts for bag in sorted(bags)]
     assert len(bags) == EPISODES and all("/clock" not in c and c["/cmd_vel"] >= c["/odom"] - 1 for c in counts)
+
+
+def test_a_recorder_that_matches_the_planner_late_still_gets_its_commands_and_a_late_simulator_does_not(tmp_path):
+    """Commands are transient-local (CMD_QOS): a recorder that discovers the planner after it has published
+    (in CI, under load, 3 s after a whole run) receives them all; the simulator subscribes volatile
+    (SIM_CMD_QOS) and never takes an old command for the answer to its state."""
+    from geometry_msgs.msg import Twist, Vector3
+
+    with ros_context() as (context, _):
+        planner = Node("a_planner", context=context)
+        pub = planner.create_publisher(Twist, T.CMD_VEL, T.CMD_QOS)
+        for i in range(5):
+            pub.publish(Twist(linear=Vector3(x=0.1 * i)))
+        old_commands_seen_by_sim = []
+        sim_like = Node("a_simulator", context=context)
+        sim_like.create_subscription(Twist, T.CMD_VEL, old_commands_seen_by_sim.append, T.SIM_CMD_QOS)
+        recorder = RecorderNode(context=context, parameter_overrides=params(output_dir=str(tmp_path)))
+        executor = executor_with(context, planner, sim_like, recorder)
+        spin_until(executor, lambda: recorder.messages_received == 5 and pub.get_subscription_count() == 2,
+                   what="the five earlier commands at the recorder")
+        for _ in range(10):
+            executor.spin_once(timeout_sec=0.02)
+        [bag] = recorder.close()
+        for node in (planner, sim_like, recorder):
+            node.destroy_node()
+    assert old_commands_seen_by_sim == []
+    assert read_bag(bag, trajectory=False).counts == {f"/{T.CMD_VEL}": 5}

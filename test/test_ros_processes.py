@@ -309,12 +309,11 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
                                             "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"], env)
         try:
             deadline = time.monotonic() + 60
-            # Volatile topics reach only the readers matched when they are published: freeze it once it has
-            # matched the planner too (its first command), so that everything after is owed to it.
-            while not any("first message (/cmd_vel" in line for line in recorder_lines):
+            # (It may match the planner only later, under load: the commands are transient-local.)
+            while not any("first message (/odom," in line for line in recorder_lines):
                 assert time.monotonic() < deadline and sim.poll() is None, "".join(sim_lines + recorder_lines)
                 time.sleep(0.01)
-            recorder.send_signal(signal.SIGSTOP)  # from the first command on, it takes nothing
+            recorder.send_signal(signal.SIGSTOP)  # from the first state on, it takes nothing
             while not any("finished 3 episode(s)" in line for line in sim_lines):
                 assert time.monotonic() < deadline + 60 and sim.poll() is None, "".join(sim_lines)
                 time.sleep(0.05)

@@ -15,7 +15,7 @@ Publishes (resolved names in the root namespace; QoS profiles from :mod:`msg_ada
 - ``/crowd_sim/episode`` diagnostic_msgs/DiagnosticArray, REPORT_QOS: an
   :class:`~msg_adapters.EpisodeReport` per finished episode (case id, outcome, time, ...).
 
-Subscribes ``/cmd_vel`` geometry_msgs/Twist (body frame), CMD_QOS.
+Subscribes ``/cmd_vel`` geometry_msgs/Twist (body frame), SIM_CMD_QOS (volatile).
 
 Stepping:
 
@@ -157,7 +157,8 @@ class CrowdSimNode(Node):
                      for name in (T.CLOCK, T.ODOM, T.HUMANS, T.GOAL, T.STEP, T.EPISODE)}
         if p.publish_markers:
             self._pub[T.MARKERS] = self.create_publisher(T.TOPICS[T.MARKERS].msg_type, T.MARKERS, T.MARKER_QOS)
-        self._cmd_sub = self.create_subscription(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, self._on_cmd, T.CMD_QOS)
+        self._cmd_sub = self.create_subscription(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, self._on_cmd,
+                                                 T.SIM_CMD_QOS)
 
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._started_ns = self._wall.now().nanoseconds

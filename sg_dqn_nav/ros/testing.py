@@ -122,7 +122,7 @@ class StateProbe(Node):
     """Plays the simulator's side towards a planner: publishes states and goals, collects commands.
 
     Publishes ``odom``, ``humans`` (STATE_QOS) and ``goal_pose`` (LATCHED_QOS); subscribes
-    ``cmd_vel`` (CMD_QOS). ``next_command()`` returns a Future for the next Twist to arrive.
+    ``cmd_vel`` (SIM_CMD_QOS, like the simulator). ``next_command()`` returns a Future for the next Twist to arrive.
     """
 
     def __init__(self, **kwargs) -> None:
@@ -133,7 +133,7 @@ class StateProbe(Node):
         self.commands: list = []
         self.command_times: list[float] = []
         self._waiters: list[tuple[Future, Callable]] = []
-        self.cmd_sub = self.create_subscription(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, self._on_cmd, T.CMD_QOS)
+        self.cmd_sub = self.create_subscription(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, self._on_cmd, T.SIM_CMD_QOS)
 
     def matched_with(self, planner: Node) -> bool:
         """State topics and commands are connected both ways with ``planner`` (a node in this process)."""
