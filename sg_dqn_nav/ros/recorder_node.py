@@ -62,6 +62,8 @@ from ..schema import require_positive
 from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
+CLOCKS_KEPT = 4096
+"""/clock messages kept to file commands by (~17 min of sim time at 0.25 s; an episode waits at most split_grace)."""
 
 
 def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
@@ -69,9 +71,6 @@ def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
     if old not in text:
         raise RuntimeError(f"{metadata} does not name its storage file {old}")
     metadata.write_text(text.replace(old, new))
-
-CLOCKS_KEPT = 4096
-"""/clock messages kept to file commands by (~17 min of sim time at 0.25 s; an episode waits at most split_grace)."""
 
 CONFIG_HEADER = """\
 recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults, generated from RecorderSettings
