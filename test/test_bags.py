@@ -25,12 +25,14 @@ pytestmark = pytest.mark.ros
 EPISODES = 2
 
 
-def _nodes(context, out, episodes, **sim):
+def _nodes(context, out, episodes, recorder_params: dict | None = None, **sim):
+    """A lockstep simulator (parameters ``sim``), an ORCA planner and a recorder into ``out``."""
     simulator = CrowdSimNode(context=context, parameter_overrides=params(
         lockstep=True, episodes=episodes, wait_for_subscribers=2, **sim))
     planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True,
                                                                       use_sim_time=True))
-    recorder = RecorderNode(context=context, parameter_overrides=params(output_dir=str(out), use_sim_time=True))
+    recorder = RecorderNode(context=context, parameter_overrides=params(output_dir=str(out), use_sim_time=True,
+                                                                        **(recorder_params or {})))
     return simulator, planner, recorder
 
 
@@ -172,12 +174,7 @@ def test_a_bag_waits_for_the_planners_late_info_to_name_its_policy(tmp_path, mon
     real_publish_info = PlannerNode._publish_info
     monkeypatch.setattr(PlannerNode, "_publish_info", lambda self: None)  # the info is "late"
     with ros_context() as (context, _):
-        simulator = CrowdSimNode(context=context, parameter_overrides=params(
-            lockstep=True, episodes=EPISODES, wait_for_subscribers=2))
-        planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True,
-                                                                          use_sim_time=True))
-        recorder = RecorderNode(context=context, parameter_overrides=params(
-            output_dir=str(tmp_path), use_sim_time=True, split_grace=60.0))
+        simulator, planner, recorder = _nodes(context, tmp_path, EPISODES, {"split_grace": 60.0})
         executor = executor_with(context, simulator, planner, recorder)
         assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
         spin_until(executor, lambda: recorder.episodes_received >= 1, what="all of the first episode")
@@ -389,12 +386,7 @@ def test_without_clock_recorded_commands_are_filed_by_arrival_and_hold_back_no_b
     command after the next episode's first /clock (it waited the whole split_grace)."""
     topics = [name for name in T.RECORDED_TOPICS if name != T.CLOCK]
     with ros_context() as (context, _):
-        simulator = CrowdSimNode(context=context, parameter_overrides=params(
-            lockstep=True, episodes=EPISODES, wait_for_subscribers=2))
-        planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True,
-                                                                          use_sim_time=True))
-        recorder = RecorderNode(context=context, parameter_overrides=params(
-            output_dir=str(tmp_path), use_sim_time=True, split_grace=60.0, topics=topics))
+        simulator, planner, recorder = _nodes(context, tmp_path, EPISODES, {"split_grace": 60.0, "topics": topics})
         executor = executor_with(context, simulator, planner, recorder)
         assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
         spin_until(executor, lambda: (tmp_path / "simple_test_case0000").is_dir(), timeout_s=10,
