@@ -146,7 +146,6 @@ class RecorderNode(Node):
         self._closing: list[_Closing] = []
         self._seq = 0
         self._received = 0
-        self._clock_ns: int | None = None
         self._clock_sources: list[tuple[int, int]] = []
         """(DDS source timestamp, sim stamp) of the latest /clock messages received (CLOCKS_KEPT to twice that)."""
         self._unstamped: list[tuple[int, _Message]] = []
@@ -186,13 +185,12 @@ class RecorderNode(Node):
             self.get_logger().warn(f"{resolved}: {exc}; filed by the /clock before it", throttle_duration_sec=5.0)
             stamp = None
         if name == T.CLOCK and stamp is not None:
-            if self._clock_ns is not None and stamp < self._clock_ns:
+            if self._clock_sources and stamp < self._clock_sources[-1][1]:
                 self.get_logger().warn("/clock went back (simulator restarted?): closing what was recorded")
                 self._write_all()
                 self._high_water.clear()
                 self._clock_sources.clear()  # the waiting commands were filed by _write_all
                 self._unstamped_source.clear()
-            self._clock_ns = stamp
             self._clock_sources.append((info["source_timestamp"], stamp))
             if len(self._clock_sources) > 2 * CLOCKS_KEPT:
                 del self._clock_sources[:-CLOCKS_KEPT]
@@ -252,6 +250,12 @@ class RecorderNode(Node):
         boundary = self._clock_after(closing.report.end_ns)
         return boundary is not None and self._unstamped_after(boundary)
 
+    def _commands_owed(self, closing: _Closing) -> bool:
+        """The next episode's first /clock has arrived and some topic without a header, still published, has
+        not yet delivered a message published after it."""
+        boundary = self._clock_after(closing.report.end_ns)
+        return boundary is not None and not self._unstamped_after(boundary)
+
     def _clock_after(self, end_ns: int) -> int | None:
         """Source timestamp of the first /clock received stamped after ``end_ns``, or None."""
         after_end = bisect.bisect_right(self._clock_sources, end_ns, key=lambda c: c[1])
@@ -269,11 +273,7 @@ class RecorderNode(Node):
         """Some reported episode is known to lack messages that are on their way: step reports or states short
         of its report, or commands published before the next episode's first /clock. The drain at SIGINT goes on
         while this holds (Fast DDS resends what a stalled reader missed on its writers' ~3 s heartbeats)."""
-        for closing in self._closing:
-            boundary = self._clock_after(closing.report.end_ns)
-            if not self._has_all(closing) or (boundary is not None and not self._unstamped_after(boundary)):
-                return True
-        return False
+        return any(not self._has_all(closing) or self._commands_owed(closing) for closing in self._closing)
 
     def _parse_report(self, name: str, raw: bytes) -> None:
         try:
