@@ -251,9 +251,7 @@ def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp
 
     with ros_context() as (context, domain):
         env = _env(domain)
-        recorder = subprocess.Popen([str(find_executable("recorder")), "--ros-args", "-p",
-                                     f"output_dir:={tmp_path}", "-p", "use_sim_time:=true"],
-                                    env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        recorder, _ = _start_recorder(tmp_path, env)
         planner = _start_orca_planner(env)
         probe = Node("write_kill_probe", context=context)
         for name in (T.ODOM, T.HUMANS):  # the simulator also waits for this probe (3 subscribers)
