@@ -63,7 +63,7 @@ class OraclePolicy:
 
     def __init__(self, learned: SGDQNPolicy, sim: CrowdSim) -> None:
         self.sim = sim
-        self.actions = learned.actions_goal_frame
+        self.actions = learned.planning_actions
         self.oracle = _OracleModel()
         # the learned policy's planner (Q network, reward, depth, width, discount) with the oracle as its model
         self.planner = RolloutPlanner(learned.planner.q_net, self.oracle, self.actions, learned.planner.reward,

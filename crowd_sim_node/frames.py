@@ -1,9 +1,14 @@
-"""The goal-aligned robot-centric frame (paper §II-A) and the 81-action space.
+"""The frames a learned policy plans in, and the 81-action space.
 
-In the goal-aligned frame the robot sits at the origin and the x axis points from the robot to its
-goal; every position, velocity and heading is rotated into it. The networks see only this frame, so
-they are invariant to a rotation or translation of the whole scene, and a ROS goal in any direction
-is in distribution. Works on numpy arrays and torch tensors with any leading batch shape.
+- **goal** (``input_frame='goal'``, our default): the goal-aligned robot-centric frame (paper §II-A). The robot
+  sits at the origin and the x axis points from the robot to its goal, re-rotated every step; every position,
+  velocity and heading is rotated into it, and the 16 action headings are relative to the goal direction.
+- **reference** (``input_frame='reference'``): as the authors' code. States stay in the world axes of the
+  episode frame (:class:`EpisodeFrame`; the simulator's own world in the benchmark), the 16 action headings are
+  fixed in those axes, and each network applies the reference code's own input transform to them
+  (:func:`translated_no_rotation` for a Q or MP-RGL value graph, none for an environment model).
+
+Works on numpy arrays and torch tensors with any leading batch shape.
 """
 from __future__ import annotations
 
@@ -74,3 +79,46 @@ def goal_frame_to_world(velocity, robot):
     c, s = xp.cos(angle), xp.sin(angle)
     vx, vy = velocity[..., 0], velocity[..., 1]
     return xp.stack([vx * c - vy * s, vx * s + vy * c], -1)
+
+
+#: The input frames of the learned policies (``TrainConfig.input_frame``): 'goal' (every network sees the goal-aligned
+#: frame, actions relative to the goal), 'reference' (each network's input as in the reference code, actions fixed
+#: in the episode frame), and 'translated' (MP-RGL only, an earlier diagnostic: goal-frame states and actions, the
+#: value graph fed the reference code's translated input).
+INPUT_FRAMES = ("goal", "reference", "translated")
+
+
+def to_planning_frame(robot, humans, input_frame: str):
+    """The world-frame state in the frame a policy of ``input_frame`` stores and plans in: the goal-aligned frame,
+    or for 'reference' the world frame itself (the reference code's replay memory holds raw world states)."""
+    if input_frame == "reference":
+        return robot, humans
+    return to_goal_frame(robot, humans)
+
+
+def planning_frame_to_world(velocity, robot, input_frame: str):
+    """Velocities (..., 2) of the planning frame of ``input_frame`` (:func:`to_planning_frame`) in the world frame,
+    for the world-frame robot state (..., 9)."""
+    if input_frame == "reference":
+        return velocity
+    return goal_frame_to_world(velocity, robot)
+
+
+def translated_no_rotation(robot, humans):
+    """The reference code's ``trans_no_rotation`` (``value_estimator.py`` @29957a2) of a world-frame state: what its
+    Q network (SG-DQN, dueling DQN) and MP-RGL's value graph are fed.
+
+    :param robot: (..., 9) [px, py, vx, vy, radius, gx, gy, v_pref, theta], world frame.
+    :param humans: (..., N, 5) world frame.
+    :return: robot' = [theta, theta, vx, vy, radius, d_goal, atan2(gy - py, gx - px), v_pref, theta] (world
+        axes; theta in the position slots is the code's), humans' = [px - px_r, py - py_r, vx, vy, radius].
+    """
+    xp = _xp(robot)
+    d_goal = xp.sqrt((robot[..., 5] - robot[..., 0]) ** 2 + (robot[..., 6] - robot[..., 1]) ** 2)
+    theta = robot[..., 8]
+    robot_t = xp.stack([theta, theta, robot[..., 2], robot[..., 3], robot[..., 4], d_goal, goal_angle(robot),
+                        robot[..., 7], theta], -1)
+    px = humans[..., 0] - robot[..., None, 0]
+    py = humans[..., 1] - robot[..., None, 1]
+    humans_t = xp.stack([px, py, humans[..., 2], humans[..., 3], humans[..., 4]], -1)
+    return robot_t, humans_t

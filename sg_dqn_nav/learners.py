@@ -171,7 +171,8 @@ class QLearner:
         self.cfg, self.sim_cfg = train_cfg, sim_cfg
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
-        self.model_cfg = ModelConfig(attention_hidden=train_cfg.attention_hidden)
+        self.model_cfg = ModelConfig(attention_hidden=train_cfg.attention_hidden, input_frame=train_cfg.input_frame)
+        self.input_frame = train_cfg.input_frame
         self.step_discount = train_cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
         q, target, env = [], [], []
         for seed in seeds:
@@ -189,13 +190,13 @@ class QLearner:
             self.env_model.requires_grad_(False)
         trained = [self.q_net] + ([self.env_model] if self.uses_env_model else [])
         self.optimizer = SeedAdam(trained, S, train_cfg.learning_rate)
-        self.actions_goal = torch.as_tensor(action_table(sim_cfg.robot_v_pref), dtype=torch.float32)
+        self.planning_actions = torch.as_tensor(action_table(sim_cfg.robot_v_pref), dtype=torch.float32)
         self.planner = RolloutPlanner(
             _SeedsFlattened(self.q_net, S),
             _SeedsFlattened(self.env_model, S) if planning_depth > 0 else None,
-            self.actions_goal, sim_cfg.reward,
+            self.planning_actions, sim_cfg.reward,
             PlannerConfig(depth=planning_depth, width=train_cfg.planning_width, discount=self.step_discount,
-                          time_step=sim_cfg.time_step))
+                          time_step=sim_cfg.time_step), self.input_frame)
 
     # ---------------------------------------------------------------------------------- acting
     def eval_mode(self, evaluating: bool) -> None:
@@ -204,7 +205,7 @@ class QLearner:
 
     @torch.no_grad()
     def greedy(self, robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
-        """Greedy actions for goal-frame states robot (S, X, 9), humans (S, X, N, 5): (S, X) indices."""
+        """Greedy actions for planning-frame states robot (S, X, 9), humans (S, X, N, 5): (S, X) indices."""
         S, X = robot.shape[:2]
         mask = torch.ones(S * X, humans.shape[2], dtype=torch.bool)
         self.eval_mode(True)

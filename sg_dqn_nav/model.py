@@ -1,7 +1,7 @@
 """SG-DQN networks: graph attention encoder, dueling Q head, and the environment model.
 
-All inputs are in the goal-aligned robot-centric frame (:func:`crowd_sim_node.frames.to_goal_frame`),
-batched with padding: robot (B, 9), humans (B, N, 5), mask (B, N) bool (True = a real human).
+All inputs are in the planning frame of ``ModelConfig.input_frame`` (:func:`crowd_sim_node.frames.to_planning_frame`:
+the goal-aligned robot-centric frame by default, the world frame for 'reference'), batched with padding: robot (B, 9), humans (B, N, 5), mask (B, N) bool (True = a real human).
 N may be 0. Padded humans change nothing: they are masked out of every attention softmax.
 
 Seed stacks: built with ``seeds=S`` (or :func:`stack_seeds` from S trained networks), every module holds S
@@ -20,7 +20,7 @@ from torch import nn
 from torch.nn import functional as F
 
 from crowd_sim_node.env import HUMAN_DIM, ROBOT_DIM
-from crowd_sim_node.frames import N_ACTIONS
+from crowd_sim_node.frames import N_ACTIONS, translated_no_rotation
 
 _NEG = -1e9
 
@@ -51,6 +51,9 @@ class ModelConfig:
     """Feed the robot's heading (slot 8) to the networks. Off by default: a holonomic robot's heading
     does not change its motion, and in the simulator it is a constant pi/2 whose goal-frame value would
     leak the world direction of the goal (the reference code feeds it)."""
+    input_frame: str = "goal"
+    """``TrainConfig.input_frame``: 'goal' (inputs in the goal-aligned frame) or 'reference' (world-frame inputs; the
+    Q network applies the reference code's ``trans_no_rotation``, the environment model takes them raw)."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -215,6 +218,8 @@ class DuelingQNetwork(nn.Module):
                 return_attention: bool = False):
         """:param robot: (B, 9) goal frame. :param humans: (B, N, 5). :param mask: (B, N) bool.
         :return: Q (B, 81) [, attention weights per layer (B, 1+N, 1+N)]."""
+        if self.cfg.input_frame == "reference":
+            robot, humans = translated_no_rotation(robot, humans)
         H, attentions = self.encoder(robot, humans, mask)
         z = self.trunk(H[..., 0, :])
         adv = self.advantage(z)

@@ -7,10 +7,6 @@ LEARNED_POLICIES = ("sg_dqn", "dueling_dqn", "lm_sarl", "mp_rgl")
 #: The learned policies whose network is a value V(s) with a one-step lookahead (the others learn Q).
 VALUE_POLICIES = ("lm_sarl", "mp_rgl")
 
-#: MP-RGL's value-graph input frames (``ValueModelConfig.value_input_frame``): the goal-aligned frame, or the
-#: SG-DQN code's world-axes ``trans_no_rotation`` (a diagnostic).
-VALUE_INPUT_FRAMES = ("goal", "translated")
-
 #: The methods of the paper's Tables I/II, in its order.
 TABLE_POLICIES = ("orca", "lm_sarl", "mp_rgl", "dueling_dqn", "sg_dqn")
 

@@ -19,7 +19,7 @@ from __future__ import annotations
 import torch
 
 from crowd_sim_node.config import RewardConfig
-from crowd_sim_node.frames import to_goal_frame
+from crowd_sim_node.frames import to_planning_frame
 from crowd_sim_node.reward import compute_reward
 
 from .model import DuelingQNetwork, EnvironmentModel
@@ -30,11 +30,14 @@ class RolloutPlanner:
     """Chooses actions for a batch of goal-frame states with Q^d refinement."""
 
     def __init__(self, q_net: DuelingQNetwork, env_model: EnvironmentModel | None,
-                 actions: torch.Tensor, reward: RewardConfig, cfg: PlannerConfig) -> None:
-        """:param actions: (81, 2) action velocities in the goal frame, m/s."""
+                 actions: torch.Tensor, reward: RewardConfig, cfg: PlannerConfig, input_frame: str = "goal") -> None:
+        """:param actions: (81, 2) action velocities in the planning frame of ``input_frame``, m/s.
+        :param input_frame: states come (and successors are formed) in its planning frame
+            (``crowd_sim_node.frames.to_planning_frame``)."""
         if cfg.depth > 0 and env_model is None:
             raise ValueError("planning depth > 0 needs an environment model")
         self.q_net, self.env_model = q_net, env_model
+        self.input_frame = input_frame
         self.actions = actions
         self.reward, self.cfg = reward, cfg
 
@@ -49,21 +52,22 @@ class RolloutPlanner:
         vel = self.actions[top_a]  # (B, k, 2), goal frame of s
         dt = self.cfg.time_step
         goal = robot[:, None, 5:7].expand(B, width, 2)
-        zeros = torch.zeros(B, width, 2, dtype=robot.dtype)
+        start = robot[:, None, 0:2].expand(B, width, 2)  # the origin in the goal frame
+        end = start + vel * dt
         reward = compute_reward(
-            zeros, vel * dt, goal, robot[:, None, 4],
+            start, end, goal, robot[:, None, 4],
             humans[:, None, :, 0:2].expand(B, width, N, 2), next_humans[:, None, :, 0:2].expand(B, width, N, 2),
             humans[:, None, :, 4].expand(B, width, N), self.reward,
             human_mask=mask[:, None, :].expand(B, width, N),
         )
-        # Successor states in the goal frame of s, then re-centred into their own goal frame.
+        # Successor states in the frame of s, then (goal frame) re-centred into their own goal frame.
         next_robot = robot[:, None, :].expand(B, width, robot.shape[-1]).clone()
-        next_robot[..., 0:2] = vel * dt
+        next_robot[..., 0:2] = end
         next_robot[..., 2:4] = vel
         flat_robot = next_robot.reshape(B * width, -1)
         dim = next_humans.shape[-1]
         flat_humans = next_humans[:, None].expand(B, width, N, dim).reshape(B * width, N, dim)
-        r2, h2 = to_goal_frame(flat_robot, flat_humans)
+        r2, h2 = to_planning_frame(flat_robot, flat_humans, self.input_frame)
         done = reward.collision | reward.reached_goal
         return top_q, top_a, reward.reward, done, r2, h2, mask.repeat_interleave(width, dim=0)
 

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from crowd_sim_node.frames import goal_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import planning_frame_to_world, to_planning_frame
 from crowd_sim_node.metrics import compute_metrics
 
 from .evaluate import run_batched_episodes
@@ -33,7 +33,8 @@ hands out as fresh mmaps that page-fault on every step: a quarter of its validat
 In calls of this size the same decisions come 1.57x faster (LM-SARL) / 1.33x (MP-RGL); docs/results.md."""
 
 
-def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, actions_goal: torch.Tensor):
+def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, planning_actions: torch.Tensor):
+    # (the planner's ``input_frame`` says which frame its states and ``planning_actions`` are in)
     """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2).
 
     A one-step lookahead decides in chunks of states of at most :data:`LOOKAHEAD_CANDIDATES_PER_CALL`
@@ -42,15 +43,15 @@ def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, actions_goal: 
     def plan(rg: torch.Tensor, hg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         if not isinstance(planner, OneStepLookahead):
             return planner.plan(rg, hg, mask)
-        per_call = max(1, LOOKAHEAD_CANDIDATES_PER_CALL // (len(actions_goal) * max(1, hg.shape[1])))
+        per_call = max(1, LOOKAHEAD_CANDIDATES_PER_CALL // (len(planning_actions) * max(1, hg.shape[1])))
         return torch.cat([planner.plan(rg[i:i + per_call], hg[i:i + per_call], mask[i:i + per_call])
                           for i in range(0, len(rg), per_call)])
 
     def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32),
-                               torch.as_tensor(humans, dtype=torch.float32))
+        rg, hg = to_planning_frame(torch.as_tensor(robot, dtype=torch.float32),
+                                   torch.as_tensor(humans, dtype=torch.float32), planner.input_frame)
         a = plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
-        return goal_frame_to_world(actions_goal[a].double().numpy(), robot)
+        return planning_frame_to_world(planning_actions[a].double().numpy(), robot, planner.input_frame)
     return policy
 
 
@@ -84,7 +85,7 @@ def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = No
         shipped = SGDQNPolicy(checkpoint, depth=depth, width=width)
         planner = shipped.planner
     sim = shipped.checkpoint.sim_config
-    policy = make_batch_policy(planner, shipped.actions_goal_frame)
+    policy = make_batch_policy(planner, shipped.planning_actions)
     records = []
     for start in range(0, val_cases, batch):
         records += run_batched_episodes(policy, sim, "val", list(range(start, min(val_cases, start + batch))))

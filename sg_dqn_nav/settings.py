@@ -9,7 +9,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from .names import LEARNED_POLICIES, VALUE_INPUT_FRAMES
+from crowd_sim_node.frames import INPUT_FRAMES
+
+from .names import LEARNED_POLICIES
 
 
 @dataclass(frozen=True)
@@ -30,14 +32,14 @@ class PlannerConfig:
             raise ValueError(f"planning depth must be >= 0 and width >= 1, got d={self.depth}, k={self.width}")
 
 
-def check_value_input_frame(policy: str, frame: str) -> None:
-    """Raise ValueError unless ``frame`` is one of VALUE_INPUT_FRAMES and, if not 'goal', ``policy`` is mp_rgl
-    (TrainConfig and the MP-RGL network's ValueModelConfig check alike)."""
-    if frame not in VALUE_INPUT_FRAMES:
-        raise ValueError(f"value_input_frame must be one of {VALUE_INPUT_FRAMES}, got {frame!r}")
-    if frame != "goal" and policy != "mp_rgl":
-        raise ValueError(f"value_input_frame={frame!r} is an MP-RGL option: it applies to mp_rgl only, not {policy}, "
-                         "which takes the goal-aligned frame only")
+def check_input_frame(policy: str, frame: str) -> None:
+    """Raise ValueError unless ``frame`` is one of INPUT_FRAMES and available to ``policy`` ('translated' is an
+    MP-RGL diagnostic; TrainConfig and the networks' configs check alike)."""
+    if frame not in INPUT_FRAMES:
+        raise ValueError(f"input_frame must be one of {INPUT_FRAMES}, got {frame!r}")
+    if frame == "translated" and policy != "mp_rgl":
+        raise ValueError(f"input_frame='translated' is an MP-RGL diagnostic: it applies to mp_rgl only, not {policy} "
+                         "(input_frame='reference' gives every method the reference code's input)")
 
 
 @dataclass
@@ -93,14 +95,15 @@ class TrainConfig:
     """torch intra-op threads (on 2 cores, 1 thread per run was fastest; run two trainings in parallel)."""
     attention_hidden: int = 0
     """Attention FCN hidden size (0 = linear, the original GAT form); see ModelConfig."""
-    value_input_frame: str = "goal"
-    """MP-RGL only: its value graph's input frame, 'goal' or 'translated' (the reference code's
-    ``trans_no_rotation``, a diagnostic); see ``sg_dqn_nav.value_baselines.ValueModelConfig``."""
+    input_frame: str = "goal"
+    """What the networks see and how the actions are laid out (``crowd_sim_node.frames``): 'goal' (the goal-aligned
+    frame, actions relative to the goal), 'reference' (each network's input as in the reference code, actions fixed
+    in the episode frame) or, for mp_rgl only, 'translated' (the earlier diagnostic). Saved in the checkpoint."""
 
     def __post_init__(self) -> None:
         if self.policy not in LEARNED_POLICIES:
             raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
-        check_value_input_frame(self.policy, self.value_input_frame)
+        check_input_frame(self.policy, self.input_frame)
         for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
                      "parallel_envs", "threads", "replay_capacity"):
             if getattr(self, name) < 1:
@@ -112,12 +115,21 @@ class TrainConfig:
 
 #: Settings added after runs had saved their configs, each with the value that reproduces those runs: a saved
 #: config without the key was trained with that value (a resume or an archived sweep seed reads it so).
-ADDED_SETTINGS = {"value_input_frame": "goal"}
+ADDED_SETTINGS = {"input_frame": "goal"}
+
+#: Settings renamed since runs saved their configs: old name -> new name (the value is kept).
+RENAMED_SETTINGS = {"value_input_frame": "input_frame"}
+
+
+def upgrade_settings(saved: dict) -> dict:
+    """A saved TrainConfig dict (or ``--set`` overrides) with renamed keys under their new names."""
+    return {RENAMED_SETTINGS.get(k, k): v for k, v in saved.items()}
 
 
 def with_added_settings(saved: dict) -> dict:
-    """A saved TrainConfig dict completed with :data:`ADDED_SETTINGS` for the keys it predates."""
-    return {**ADDED_SETTINGS, **saved}
+    """A saved TrainConfig dict under today's names (:data:`RENAMED_SETTINGS`), completed with
+    :data:`ADDED_SETTINGS` for the keys it predates."""
+    return {**ADDED_SETTINGS, **upgrade_settings(saved)}
 
 
 def config_differences(had: dict, want: dict, shared_only: bool = False) -> list[str]:

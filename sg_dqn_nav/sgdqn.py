@@ -11,7 +11,8 @@ import numpy as np
 import torch
 
 from crowd_sim_node.config import SimConfig
-from crowd_sim_node.frames import N_ACTIONS, N_HEADINGS, N_SPEEDS, action_table, goal_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import (N_ACTIONS, N_HEADINGS, N_SPEEDS, action_table, planning_frame_to_world,
+                                   to_planning_frame)
 
 from . import __version__
 from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
@@ -20,12 +21,18 @@ from .policy import validate_state
 
 CHECKPOINT_FORMAT = "sg_dqn_nav/checkpoint-1"
 FRAME = "goal_aligned"
+"""The checkpoint header's ``frame`` of a goal-frame model (every checkpoint before input frames existed)."""
+#: The header's ``frame`` per input frame (``TrainConfig.input_frame``): how the states and actions are laid out.
+CHECKPOINT_FRAMES = {"goal": FRAME, "translated": FRAME, "reference": "episode"}
 MODELS_DIR = Path(__file__).resolve().parent / "models"
 
 
-def action_space_spec(v_pref: float) -> dict:
+def action_space_spec(v_pref: float, input_frame: str = "goal") -> dict:
+    """The action table's description in a checkpoint; its ``frame`` says what the headings are relative to (the
+    goal direction, or the episode frame's axes)."""
     return {"n_actions": N_ACTIONS, "n_headings": N_HEADINGS, "n_speeds": N_SPEEDS, "v_pref": v_pref,
-            "speeds": "linear", "order": "index = heading * 5 + speed + 1, 0 = stop", "frame": FRAME}
+            "speeds": "linear", "order": "index = heading * 5 + speed + 1, 0 = stop",
+            "frame": CHECKPOINT_FRAMES[input_frame]}
 
 
 def code_version() -> str:
@@ -56,14 +63,14 @@ class Checkpoint:
     meta: dict
 
 
-def checkpoint_header(sim_config: SimConfig) -> dict:
+def checkpoint_header(sim_config: SimConfig, input_frame: str = "goal") -> dict:
     """What every checkpoint of a learned policy starts with: format, code version, frame, action space
     and the simulator it was trained in (SG-DQN's and the value baselines' alike)."""
     return {
         "format": CHECKPOINT_FORMAT,
         "code_version": code_version(),
-        "frame": FRAME,
-        "action_space": action_space_spec(sim_config.robot_v_pref),
+        "frame": CHECKPOINT_FRAMES[input_frame],
+        "action_space": action_space_spec(sim_config.robot_v_pref, input_frame),
         "sim_config": sim_config.to_dict(),
     }
 
@@ -75,7 +82,7 @@ def save_checkpoint(path: str | Path, q_net: DuelingQNetwork, env_model: Environ
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {
-        **checkpoint_header(sim_config),
+        **checkpoint_header(sim_config, q_net.cfg.input_frame),
         "model_config": q_net.cfg.to_dict(),
         "q_net": {k: v.detach().clone() for k, v in q_net.state_dict().items()},
         "env_model": {k: v.detach().clone() for k, v in env_model.state_dict().items()},
@@ -102,10 +109,13 @@ def read_checkpoint(path: str | Path, expect_scenario: str | None = None) -> tup
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         fmt = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise ValueError(f"{path} is not an sg_dqn_nav checkpoint (format {fmt!r}, expected {CHECKPOINT_FORMAT!r})")
-    if data.get("frame") != FRAME:
-        raise ValueError(f"{path} was trained in frame {data.get('frame')!r}; this code needs {FRAME!r}")
+    model_cfg = data.get("model_config") or {}
+    input_frame = model_cfg.get("input_frame", model_cfg.get("value_input_frame", "goal"))
+    if input_frame not in CHECKPOINT_FRAMES or data.get("frame") != CHECKPOINT_FRAMES[input_frame]:
+        raise ValueError(f"{path} was trained in frame {data.get('frame')!r} with input frame {input_frame!r}; this "
+                         f"code reads the frames {CHECKPOINT_FRAMES}")
     sim_cfg = SimConfig.from_dict(data["sim_config"])
-    want = action_space_spec(sim_cfg.robot_v_pref)
+    want = action_space_spec(sim_cfg.robot_v_pref, input_frame)
     if data.get("action_space") != want:
         raise ValueError(f"{path} has action space {data.get('action_space')}, expected {want}")
     if expect_scenario is not None and sim_cfg.scenario != expect_scenario:
@@ -156,7 +166,7 @@ class _WorldFramePlan(torch.nn.Module):
         self.planner = planner
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        rg, hg = to_goal_frame(robot, humans)
+        rg, hg = to_planning_frame(robot, humans, self.planner.input_frame)
         return self.planner.plan(rg, hg, mask)
 
 
@@ -234,21 +244,22 @@ class _TracedBuckets:
 class TracedDecisionPolicy:
     """What every learned policy's ``predict`` shares: validate the world-frame state, run the traced decision
     of its crowd-size bucket (``self._plan_world``, a :class:`_TracedBuckets`), and turn the chosen action of
-    the float32 goal-frame table into a world-frame velocity. Subclasses set ``_plan_world``,
-    ``actions_goal_frame``, ``_actions_float64`` and ``name``."""
+    the float32 planning-frame table into a world-frame velocity. Subclasses set ``_plan_world``,
+    ``planning_actions``, ``_actions_float64``, ``input_frame`` and ``name``."""
 
     _plan_world: _TracedBuckets
+    input_frame: str = "goal"
     last_action: int | None = None
 
     def reset(self) -> None:
         self.last_action = None
 
-    @staticmethod
-    def _goal_frame_batch(robot: np.ndarray, humans: np.ndarray) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """One validated world-frame state as a goal-frame batch of one: robot (1, 9), humans (1, N, 5), mask."""
+    def _planning_frame_batch(self, robot: np.ndarray, humans: np.ndarray
+                              ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One validated world-frame state as a planning-frame batch of one: robot (1, 9), humans (1, N, 5), mask."""
         robot, humans = validate_state(robot, humans)
-        rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32)[None],
-                               torch.as_tensor(humans, dtype=torch.float32)[None])
+        rg, hg = to_planning_frame(torch.as_tensor(robot, dtype=torch.float32)[None],
+                                   torch.as_tensor(humans, dtype=torch.float32)[None], self.input_frame)
         return rg, hg, torch.ones(1, hg.shape[1], dtype=torch.bool)
 
     def warm_up(self, max_humans: int = DECISION_BUCKETS[-1]) -> list[int]:
@@ -265,7 +276,7 @@ class TracedDecisionPolicy:
         h = torch.as_tensor(humans, dtype=torch.float32)[None]
         action = int(self._plan_world(r, h).item())
         self.last_action = action
-        world = goal_frame_to_world(self._actions_float64[action], robot)
+        world = planning_frame_to_world(self._actions_float64[action], robot, self.input_frame)
         return np.asarray(world, dtype=np.float64)
 
 
@@ -284,12 +295,13 @@ class SGDQNPolicy(TracedDecisionPolicy):
                              "use --policy dueling_dqn, or an sg_dqn checkpoint for planning")
         self.checkpoint = checkpoint
         sim = checkpoint.sim_config
-        self.actions_goal_frame = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
-        self._actions_float64 = self.actions_goal_frame.double().numpy()  # the planner's table, for predict()
+        self.input_frame = checkpoint.q_net.cfg.input_frame
+        self.planning_actions = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
+        self._actions_float64 = self.planning_actions.double().numpy()  # the planner's table, for predict()
         self.planner = RolloutPlanner(
-            checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.actions_goal_frame, sim.reward,
+            checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.planning_actions, sim.reward,
             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
-                          discount=0.9 ** (sim.time_step * sim.robot_v_pref)))
+                          discount=0.9 ** (sim.time_step * sim.robot_v_pref)), self.input_frame)
         self._plan_world = _TracedBuckets(_WorldFramePlan(self.planner))
         self.name = name or ("sg_dqn" if depth > 0 else "dueling_dqn")
         self.last_action: int | None = None
@@ -302,6 +314,6 @@ class SGDQNPolicy(TracedDecisionPolicy):
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """Robot-row attention weights of the first graph layer, (1 + N,) [self, humans...]."""
-        rg, hg, mask = self._goal_frame_batch(robot, humans)
+        rg, hg, mask = self._planning_frame_batch(robot, humans)
         _, att = self.checkpoint.q_net(rg, hg, mask, return_attention=True)
         return att[0][0, 0].numpy()

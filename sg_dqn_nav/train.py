@@ -32,27 +32,30 @@ import torch
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import BatchCrowdSim, Outcome
-from crowd_sim_node.frames import N_ACTIONS, goal_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import N_ACTIONS, planning_frame_to_world, to_planning_frame
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_return_per_step
 
 from .learners import QLearner, make_learner
 from .names import LEARNED_POLICIES
-from .settings import TrainConfig, config_differences, with_added_settings
+from .settings import TrainConfig, config_differences, upgrade_settings, with_added_settings
 from .sgdqn import read_checkpoint
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
 
 
 # ---------------------------------------------------------------------------------------------------
-# Replay memory: one per seed, stored as (S, capacity, ...) float32 tensors in the goal frame.
+# Replay memory: one per seed, stored as (S, capacity, ...) float32 tensors in the planning frame.
 # ---------------------------------------------------------------------------------------------------
 class ReplayMemory:
     FIELDS = ("robot", "humans", "mask", "action", "reward", "next_robot", "next_humans", "next_mask",
               "done", "pred_target")
     CACHE_FIELDS = ("next_target_q", "target_stale")
 
-    def __init__(self, capacity: int, n_humans: int, seeds: int = 1, target_width: int = N_ACTIONS) -> None:
+    def __init__(self, capacity: int, n_humans: int, seeds: int = 1, target_width: int = N_ACTIONS,
+                 input_frame: str = "goal") -> None:
         S = self.seeds = seeds
+        self.input_frame = input_frame
+        """Transitions are stored in its planning frame (``crowd_sim_node.frames.to_planning_frame``)."""
         self.capacity = capacity
         self.size = [0] * S
         self.pos = [0] * S
@@ -66,7 +69,7 @@ class ReplayMemory:
         self.next_mask = torch.zeros(S, capacity, n_humans, dtype=torch.bool)
         self.done = torch.zeros(S, capacity)
         self.pred_target = torch.zeros(S, capacity, n_humans, 5)
-        """The humans at t+1 in the goal frame of t: what the environment model must predict."""
+        """The humans at t+1 in the planning frame of t: what the environment model must predict."""
         self.next_target_q = torch.zeros(S, capacity, target_width)
         """Q_target(s', .) per transition (value learners: V_target(s'), width 1), cached: the target network
         changes only every C episodes, so its values are computed once per transition and copy
@@ -81,9 +84,10 @@ class ReplayMemory:
         n = world_robot.shape[0]
         if n == 0:
             return
-        r, h = to_goal_frame(world_robot, world_humans)
-        r2, h2 = to_goal_frame(next_world_robot, next_world_humans)
-        _, target = to_goal_frame(world_robot, next_world_humans)
+        frame = self.input_frame
+        r, h = to_planning_frame(world_robot, world_humans, frame)
+        r2, h2 = to_planning_frame(next_world_robot, next_world_humans, frame)
+        _, target = to_planning_frame(world_robot, next_world_humans, frame)
         mask = np.ones(world_humans.shape[:2], bool) if mask is None else mask
         next_mask = mask if next_mask is None else next_mask
         idx = torch.as_tensor((self.pos[seed] + np.arange(n)) % self.capacity)
@@ -154,9 +158,11 @@ def epsilon_at(cfg: TrainConfig, episode: int) -> float:
     return cfg.epsilon_start + frac * (cfg.epsilon_end - cfg.epsilon_start)
 
 
-def _goal_frame_stacks(robot: np.ndarray, humans: np.ndarray, S: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """World-frame (S * X, ...) arrays -> goal-frame float32 tensors (S, X, ...)."""
-    rg, hg = to_goal_frame(torch.as_tensor(robot, dtype=torch.float32), torch.as_tensor(humans, dtype=torch.float32))
+def _planning_frame_stacks(robot: np.ndarray, humans: np.ndarray, S: int, input_frame: str
+                           ) -> tuple[torch.Tensor, torch.Tensor]:
+    """World-frame (S * X, ...) arrays -> planning-frame float32 tensors (S, X, ...)."""
+    rg, hg = to_planning_frame(torch.as_tensor(robot, dtype=torch.float32),
+                               torch.as_tensor(humans, dtype=torch.float32), input_frame)
     return rg.reshape(S, -1, rg.shape[-1]), hg.reshape(S, -1, *hg.shape[1:])
 
 
@@ -174,9 +180,10 @@ def validate_seeds(learner: QLearner, sim_cfg: SimConfig, phase: str, case_ids: 
     end_time = np.zeros(S * V)
     while not sims.done.all():
         obs = sims.observe()
-        actions = learner.greedy(*_goal_frame_stacks(obs.robot, obs.humans, S)).reshape(-1)
+        actions = learner.greedy(*_planning_frame_stacks(obs.robot, obs.humans, S, learner.input_frame)).reshape(-1)
         live = ~sims.done
-        velocity = goal_frame_to_world(learner.actions_goal[actions].double().numpy(), obs.robot)
+        velocity = planning_frame_to_world(learner.planning_actions[actions].double().numpy(), obs.robot,
+                                           learner.input_frame)
         _, reward, done, info = sims.step(velocity, active=live)
         for b in np.flatnonzero(live):
             rewards[b].append(float(reward[b]))
@@ -230,7 +237,8 @@ class SeedGroupTrainer:
         torch.set_num_threads(cfg.threads)
         self.sim_cfg = sim_cfg or SimConfig.for_scenario(cfg.scenario)
         self.learner = make_learner(cfg.policy, cfg, self.sim_cfg, seeds)
-        self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S, self.learner.target_width)
+        self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S, self.learner.target_width,
+                                   cfg.input_frame)
         self.sims = BatchCrowdSim(self.sim_cfg, self.S * self.P)
         self.episodes_done, self.elapsed_before = 0, 0.0
         self.timings = timings
@@ -290,7 +298,7 @@ class SeedGroupTrainer:
         while not sims.done.all():
             obs = sims.observe()
             live = ~sims.done
-            greedy = learner.greedy(*_goal_frame_stacks(obs.robot, obs.humans, S)).numpy()  # (S, P)
+            greedy = learner.greedy(*_planning_frame_stacks(obs.robot, obs.humans, S, learner.input_frame)).numpy()
             action = np.zeros(S * P, dtype=np.int64)
             for s, run in enumerate(self.runs):  # epsilon-greedy, each seed with its own stream, slots in order
                 for j in range(P):
@@ -298,7 +306,8 @@ class SeedGroupTrainer:
                     if live[b]:
                         explore = run.explore_rng.random() < got.epsilon[j]
                         action[b] = run.explore_rng.integers(N_ACTIONS) if explore else greedy[s, j]
-            velocity = goal_frame_to_world(learner.actions_goal[action].double().numpy(), obs.robot)
+            velocity = planning_frame_to_world(learner.planning_actions[action].double().numpy(), obs.robot,
+                                               learner.input_frame)
             next_obs, reward, done, info = sims.step(velocity, active=live)
             terminal = (info.outcome == Outcome.SUCCESS) | (info.outcome == Outcome.COLLISION)
             keep = live if cfg.terminal_transitions else (live & ~done)
@@ -508,7 +517,7 @@ def policy_train_config(policy: str, scenario: str, seed: int = 7, overrides: di
     DQN at planning depth 0 (ValueError if asked for another depth)."""
     if policy not in LEARNED_POLICIES:
         raise ValueError(f"no trainer for policy {policy!r}: trainable policies are {LEARNED_POLICIES}")
-    overrides = dict(overrides or {})
+    overrides = upgrade_settings(dict(overrides or {}))  # an archived sweep's --set may use an old name
     if policy == "dueling_dqn":
         if overrides.get("planning_depth", 0) != 0:
             raise ValueError("dueling_dqn trains at planning depth 0; use --policy sg_dqn for depth > 0")

@@ -41,13 +41,13 @@ import torch
 from torch import nn
 
 from crowd_sim_node.config import RewardConfig, SimConfig
-from crowd_sim_node.frames import action_table, to_goal_frame
+from crowd_sim_node.frames import action_table, to_goal_frame, to_planning_frame, translated_no_rotation
 from crowd_sim_node.reward import compute_reward
 
 from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
 from .names import VALUE_POLICIES
-from .settings import check_value_input_frame
+from .settings import check_input_frame
 from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
 
@@ -89,16 +89,17 @@ class ValueModelConfig:
     predictor_residual: bool = True
     """Predict next = current + head (as our SG-DQN environment model; the code predicts the next state
     directly, the same function class)."""
-    value_input_frame: str = "goal"
-    """MP-RGL's value graph input: 'goal' (the goal-aligned frame, as every other network here) or 'translated'
-    (the SG-DQN code's ``trans_no_rotation``: world axes, translated to the robot; see :func:`translated_inputs`).
-    'translated' is a diagnostic: it ties the value to the world directions of the training goals
-    (docs/design.md, 'MP-RGL input frame'). The motion predictor stays in the goal frame either way."""
+    input_frame: str = "goal"
+    """``TrainConfig.input_frame``: 'goal' (every network on the goal-aligned frame, actions relative to the goal),
+    'reference' (world-frame states and actions fixed in the episode frame; MP-RGL's value graph fed the reference
+    code's ``trans_no_rotation``, its predictor the raw state, LM-SARL's value the goal rotation as ``cadrl.py``) or,
+    MP-RGL only, 'translated' (the earlier diagnostic: goal-frame states and actions, the value graph fed
+    :func:`translated_inputs`, the predictor the goal frame)."""
 
     def __post_init__(self) -> None:
         if self.policy not in VALUE_POLICIES:
             raise ValueError(f"ValueModelConfig.policy must be one of {VALUE_POLICIES}, got {self.policy!r}")
-        check_value_input_frame(self.policy, self.value_input_frame)
+        check_input_frame(self.policy, self.input_frame)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -106,6 +107,7 @@ class ValueModelConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "ValueModelConfig":
         known = {f.name: f for f in fields(cls)}
+        data = {("input_frame" if k == "value_input_frame" else k): v for k, v in data.items()}  # its old name
         unknown = set(data) - set(known)
         if unknown:
             raise ValueError(f"unknown value-model settings {sorted(unknown)}")
@@ -187,6 +189,8 @@ class LMSARLValue(nn.Module):
         """:param occupancy: the humans' :func:`local_map` if already known, (..., N, 48); it depends only on
         the humans, not on the robot, so the lookahead computes it once for all 81 candidates."""
         cfg = self.cfg
+        if cfg.input_frame == "reference":  # world-frame states: rotated into the goal frame, as cadrl.py's rotate
+            robot, humans = to_goal_frame(robot, humans)
         if occupancy is None:
             occupancy = local_map(humans, mask, cfg.cell_num, cfg.cell_size)
         own = robot_self_state(robot, cfg.use_heading)
@@ -259,7 +263,7 @@ class RGLGraph(nn.Module):
 
 def translated_inputs(robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
     """The SG-DQN code's ``trans_no_rotation`` input from a goal-frame state (MP-RGL's value graph, option
-    ``value_input_frame='translated'``).
+    ``input_frame='translated'``).
 
     The code feeds robot [theta, theta, vx, vy, radius, d_goal, angle_to_goal, v_pref, theta] and humans
     [px - px_r, py - py_r, vx, vy, radius]: world axes, translated, not rotated; theta = pi/2 for its holonomic
@@ -289,7 +293,7 @@ def translated_inputs(robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.
 
 class MPRGLValue(nn.Module):
     """V(s) of MP-RGL: the value graph's robot row through 32 -> 32 -> 100 -> 100 -> 1; (...).
-    Goal-frame inputs; with ``value_input_frame='translated'`` the graph sees :func:`translated_inputs`."""
+    Inputs in the planning frame of ``cfg.input_frame``; the graph sees them as :meth:`graph_inputs` says."""
 
     def __init__(self, cfg: ValueModelConfig | None = None, seeds: int | None = None) -> None:
         super().__init__()
@@ -299,9 +303,12 @@ class MPRGLValue(nn.Module):
         self.value = _mlp([cfg.rgl_embed, *cfg.value_dims, 1], last_relu=False, seeds=seeds)
 
     def graph_inputs(self, robot: torch.Tensor, humans: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """What the value graph is fed: the goal-frame state itself, or :func:`translated_inputs` of it."""
-        if self.cfg.value_input_frame == "translated":
+        """What the value graph is fed: the goal-frame state itself ('goal'), :func:`translated_inputs` of it
+        ('translated'), or the reference code's ``trans_no_rotation`` of the world-frame state ('reference')."""
+        if self.cfg.input_frame == "translated":
             return translated_inputs(robot, humans)
+        if self.cfg.input_frame == "reference":
+            return translated_no_rotation(robot, humans)
         return robot, humans
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
@@ -350,8 +357,11 @@ class OneStepLookahead:
     """
 
     def __init__(self, value_net, predictor, actions: torch.Tensor, reward: RewardConfig, discount: float,
-                 time_step: float, terminal_mask: bool = False, local_map_cfg: tuple[int, float] | None = None) -> None:
+                 time_step: float, terminal_mask: bool = False, local_map_cfg: tuple[int, float] | None = None,
+                 input_frame: str = "goal") -> None:
         self.value_net, self.predictor = value_net, predictor
+        self.input_frame = input_frame
+        """States and actions are in the planning frame of this input frame (``crowd_sim_node.frames``)."""
         self.actions, self.reward = actions, reward
         self.discount, self.time_step, self.terminal_mask = discount, time_step, terminal_mask
         self.local_map_cfg = local_map_cfg
@@ -367,17 +377,19 @@ class OneStepLookahead:
         else:
             next_humans = self.predictor(robot, humans, mask)
         vel = self.actions[None].expand(B, A, 2)
+        start = robot[:, None, 0:2].expand(B, A, 2)  # the origin in the goal frame
+        end = start + vel * dt
         reward = compute_reward(
-            torch.zeros(B, A, 2, dtype=robot.dtype), vel * dt, robot[:, None, 5:7].expand(B, A, 2),
+            start, end, robot[:, None, 5:7].expand(B, A, 2),
             robot[:, None, 4], humans[:, None, :, 0:2].expand(B, A, N, 2),
             next_humans[:, None, :, 0:2].expand(B, A, N, 2), humans[:, None, :, 4].expand(B, A, N), self.reward,
             human_mask=mask[:, None, :].expand(B, A, N))
         next_robot = robot[:, None, :].expand(B, A, robot.shape[-1]).clone()
-        next_robot[..., 0:2] = vel * dt
+        next_robot[..., 0:2] = end
         next_robot[..., 2:4] = vel
         dim = next_humans.shape[-1]
-        r2, h2 = to_goal_frame(next_robot.reshape(B * A, -1),
-                               next_humans[:, None].expand(B, A, N, dim).reshape(B * A, N, dim))
+        r2, h2 = to_planning_frame(next_robot.reshape(B * A, -1),
+                                   next_humans[:, None].expand(B, A, N, dim).reshape(B * A, N, dim), self.input_frame)
         m2 = mask.repeat_interleave(A, dim=0)
         if self.local_map_cfg is not None:
             # The local map is rotation and translation invariant: one per state serves all its candidates.
@@ -415,7 +427,7 @@ def save_value_checkpoint(path: str | Path, value_net: nn.Module, predictor: nn.
     the baseline and its value network (and predictor) instead of Q and the environment model."""
     cfg: ValueModelConfig = value_net.cfg
     payload = {
-        **checkpoint_header(sim_config),
+        **checkpoint_header(sim_config, cfg.input_frame),
         "policy": cfg.policy,
         "model_config": cfg.to_dict(),
         "value_net": {k: v.detach().clone() for k, v in value_net.state_dict().items()},
@@ -468,7 +480,8 @@ def make_lookahead(value_net: nn.Module, predictor: nn.Module | None, sim: SimCo
     return OneStepLookahead(value_net, predictor, actions, sim.reward,
                             discount=0.9 ** (sim.time_step * sim.robot_v_pref), time_step=sim.time_step,
                             terminal_mask=terminal_mask,
-                            local_map_cfg=(cfg.cell_num, cfg.cell_size) if cfg.policy == "lm_sarl" else None)
+                            local_map_cfg=(cfg.cell_num, cfg.cell_size) if cfg.policy == "lm_sarl" else None,
+                            input_frame=cfg.input_frame)
 
 
 class _WorldFrameLookahead(nn.Module):
@@ -481,7 +494,7 @@ class _WorldFrameLookahead(nn.Module):
         self.lookahead = lookahead
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        rg, hg = to_goal_frame(robot, humans)
+        rg, hg = to_planning_frame(robot, humans, self.lookahead.input_frame)
         return self.lookahead.action_values(rg, hg, mask).argmax(dim=1)
 
 
@@ -496,8 +509,9 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
         self.lookahead = make_lookahead(checkpoint.value_net, checkpoint.predictor, checkpoint.sim_config,
                                         checkpoint.model_config)
         self._plan_world = _TracedBuckets(_WorldFrameLookahead(self.lookahead))
-        self.actions_goal_frame = self.lookahead.actions
-        self._actions_float64 = self.actions_goal_frame.double().numpy()
+        self.input_frame = checkpoint.model_config.input_frame
+        self.planning_actions = self.lookahead.actions
+        self._actions_float64 = self.planning_actions.double().numpy()
         self.name = name or checkpoint.policy
         self.last_action: int | None = None
 
@@ -509,7 +523,7 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """LM-SARL's attention over [self, humans...] (self = 0), (1 + N,); MP-RGL: the robot row of A."""
-        rg, hg, mask = self._goal_frame_batch(robot, humans)
+        rg, hg, mask = self._planning_frame_batch(robot, humans)
         net = self.checkpoint.value_net
         if isinstance(net, LMSARLValue):
             _, w = net(rg, hg, mask, return_attention=True)
@@ -532,7 +546,7 @@ class ValueLearner:
         self.cfg, self.sim_cfg = train_cfg, sim_cfg
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
-        self.model_cfg = ValueModelConfig(policy=self.name, value_input_frame=train_cfg.value_input_frame)
+        self.model_cfg = ValueModelConfig(policy=self.name, input_frame=train_cfg.input_frame)
         self.step_discount = train_cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
         self.uses_predictor = self.name == "mp_rgl"
         values, predictors = [], []
@@ -550,7 +564,8 @@ class ValueLearner:
         self.lookahead = make_lookahead(_SeedsFlattened(self.value_net, S),
                                         None if self.predictor is None else _SeedsFlattened(self.predictor, S),
                                         sim_cfg, self.model_cfg)
-        self.actions_goal = self.lookahead.actions
+        self.planning_actions = self.lookahead.actions
+        self.input_frame = train_cfg.input_frame
 
     def _networks(self) -> list[nn.Module]:
         return [self.value_net] + ([self.predictor] if self.predictor is not None else [])
@@ -561,7 +576,7 @@ class ValueLearner:
 
     @torch.no_grad()
     def greedy(self, robot: torch.Tensor, humans: torch.Tensor) -> torch.Tensor:
-        """Greedy actions for goal-frame states robot (S, X, 9), humans (S, X, N, 5): (S, X) indices."""
+        """Greedy actions for planning-frame states robot (S, X, 9), humans (S, X, N, 5): (S, X) indices."""
         S, X = robot.shape[:2]
         mask = torch.ones(S * X, humans.shape[2], dtype=torch.bool)
         actions = self.lookahead.plan(robot.reshape(S * X, -1), humans.reshape(S * X, *humans.shape[2:]), mask)

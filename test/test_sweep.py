@@ -398,8 +398,9 @@ def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_r
 
 
 def test_an_archived_seed_from_before_an_added_setting_counts_with_that_settings_old_value(tiny_sweep, tmp_path):
-    """A seed archived before ``value_input_frame`` existed (its config.json lacks the key) was trained in the goal
-    frame: a sweep asking for the goal frame takes it, one asking for another frame refuses it."""
+    """A seed archived before ``input_frame`` existed (its config.json lacks the key) was trained in the goal
+    frame: a sweep asking for the goal frame takes it, one asking for another frame refuses it; a seed archived
+    under the setting's old name ``value_input_frame`` counts as that value of ``input_frame``."""
     from sg_dqn_nav.sweep import SweepSpec, archived_seed
 
     out, _ = tiny_sweep
@@ -407,11 +408,14 @@ def test_an_archived_seed_from_before_an_added_setting_counts_with_that_settings
     assert _cli("archive", str(out), "--to", str(dest)).returncode == 0
     config_path = dest / "sg_dqn_simple" / "seed_7" / "config.json"
     config = json.loads(config_path.read_text())
-    del config["train"]["value_input_frame"]
+    del config["train"]["input_frame"]
     config_path.write_text(json.dumps(config))
     spec = SweepSpec(policies=("sg_dqn",), scenarios=("simple",), seeds=(7,), episodes=2, test_cases=3,
                      select_val_cases=2, select_top=1)
-    asked = {**config["train"], "value_input_frame": "goal"}
+    asked = {**config["train"], "input_frame": "goal"}
     assert archived_seed(dest, "sg_dqn", "simple", 7, asked, spec)["status"] == "done"
-    with pytest.raises(ValueError, match="value_input_frame 'goal' there, 'translated' now"):
-        archived_seed(dest, "sg_dqn", "simple", 7, {**asked, "value_input_frame": "translated"}, spec)
+    with pytest.raises(ValueError, match="input_frame 'goal' there, 'reference' now"):
+        archived_seed(dest, "sg_dqn", "simple", 7, {**asked, "input_frame": "reference"}, spec)
+    config["train"]["value_input_frame"] = "reference"  # the old name of the setting
+    config_path.write_text(json.dumps(config))
+    assert archived_seed(dest, "sg_dqn", "simple", 7, {**asked, "input_frame": "reference"}, spec)["status"] == "done"

@@ -228,12 +228,12 @@ def test_a_value_learner_trains_through_the_one_trainer_and_resumes_exactly(poli
     train(TrainConfig(**{**cfg.to_dict(), "episodes": 2}), half, progress=False)
     state = torch.load(half / "train_state.pt", weights_only=False)
     state["train_config"]["episodes"] = 4  # continue the same run to 4 episodes
-    # a train state written before value_input_frame existed resumes as the goal-frame run it was
-    del state["train_config"]["value_input_frame"]
+    # a train state written before input frames existed resumes as the goal-frame run it was
+    del state["train_config"]["input_frame"]
     torch.save(state, half / "train_state.pt")
     if policy == "mp_rgl":
-        with pytest.raises(ValueError, match="value_input_frame 'goal' there, 'translated' now"):
-            train(TrainConfig(**{**cfg.to_dict(), "value_input_frame": "translated"}), half, resume=True,
+        with pytest.raises(ValueError, match="input_frame 'goal' there, 'translated' now"):
+            train(TrainConfig(**{**cfg.to_dict(), "input_frame": "translated"}), half, resume=True,
                   progress=False)
     train(cfg, half, resume=True, progress=False)
     a = load_value_checkpoint(tmp_path / "full" / "last.pt", expect_policy=policy)
@@ -278,11 +278,11 @@ def test_batched_validation_decides_in_chunks_as_in_one_call(policy, checkpoints
     rng = np.random.default_rng(11)
     states = [random_world_state(rng, 10) for _ in range(37)]
     robot, humans = np.stack([s[0] for s in states]), np.stack([s[1] for s in states])
-    chunked = selection.make_batch_policy(net.lookahead, net.actions_goal_frame)(robot, humans)
+    chunked = selection.make_batch_policy(net.lookahead, net.planning_actions)(robot, humans)
     per_call = selection.LOOKAHEAD_CANDIDATES_PER_CALL // (81 * 10)
     assert calls == [per_call] * (37 // per_call) + [37 % per_call]
     monkeypatch.setattr(selection, "LOOKAHEAD_CANDIDATES_PER_CALL", 10 ** 9)
-    whole = selection.make_batch_policy(net.lookahead, net.actions_goal_frame)(robot, humans)
+    whole = selection.make_batch_policy(net.lookahead, net.planning_actions)(robot, humans)
     assert calls[-1] == 37
     np.testing.assert_array_equal(chunked, whole)
 
@@ -334,19 +334,19 @@ def test_translated_inputs_are_the_reference_codes_trans_no_rotation():
 
 
 def test_a_translated_mp_rgl_value_sees_world_axes_and_its_checkpoint_keeps_the_option(tmp_path):
-    """value_input_frame='translated' (an MP-RGL diagnostic) feeds the value graph world axes: V changes with a
+    """input_frame='translated' (an MP-RGL diagnostic) feeds the value graph world axes: V changes with a
     rotation of the scene where the goal-frame V does not; the option travels in the checkpoint, the traced
     predict() decides as the eager lookahead, and the other policies and bad names are refused."""
     with pytest.raises(ValueError, match="mp_rgl only"):
-        TrainConfig(policy="lm_sarl", value_input_frame="translated")
-    with pytest.raises(ValueError, match="value_input_frame must be one of"):
-        TrainConfig(policy="mp_rgl", value_input_frame="world")
-    with pytest.raises(ValueError, match="MP-RGL option"):
-        ValueModelConfig(policy="lm_sarl", value_input_frame="translated")
-    learner = make_learner("mp_rgl", TrainConfig(policy="mp_rgl", value_input_frame="translated"), SIM, [3])
+        TrainConfig(policy="lm_sarl", input_frame="translated")
+    with pytest.raises(ValueError, match="input_frame must be one of"):
+        TrainConfig(policy="mp_rgl", input_frame="world")
+    with pytest.raises(ValueError, match="MP-RGL diagnostic"):
+        ValueModelConfig(policy="lm_sarl", input_frame="translated")
+    learner = make_learner("mp_rgl", TrainConfig(policy="mp_rgl", input_frame="translated"), SIM, [3])
     path = learner.save_seed_checkpoint(0, tmp_path / "translated.pt", SIM, {})
     ck = load_value_checkpoint(path, expect_policy="mp_rgl")
-    assert ck.model_config.value_input_frame == "translated"
+    assert ck.model_config.input_frame == "translated"
     goal_net = MPRGLValue(ValueModelConfig(policy="mp_rgl"))
     goal_net.load_state_dict(ck.value_net.state_dict())  # the same weights, fed the goal frame
     rng = np.random.default_rng(12)
