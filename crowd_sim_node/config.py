@@ -15,6 +15,8 @@ SCENARIOS = ("simple", "complex")
 PHASES = ("train", "val", "test")
 TIMEOUT_RULES = ("reference", "time_limit")
 REGOAL_COUNTS = ("since_regoal", "consecutive")
+#: How a (phase, case id) seeds its episode (``crowd_sim_node.scenarios.case_rng``).
+CASE_SEEDS = ("ours", "reference")
 
 
 @dataclass(frozen=True)
@@ -113,6 +115,11 @@ class SimConfig:
     ``human.set(px, py, gx, gy, 0, 0, 0)``); False keeps the velocity."""
     regoal_rule: str = "circle"
     """'circle' (code: new goal on the circle for every human) or 'square' (paper's text)."""
+    case_seeds: str = "ours"
+    """How a case's crowd and later new goals are drawn: 'ours' (a stream per (phase, case id), phases disjoint) or
+    'reference' (the reference code's ``np.random.seed(base + case)`` stream, bases train 2010, val 10, test 2100:
+    test case k is the paper's k-th test crowd; its training cases 90..1089 are those test crowds, the reference's
+    leak, so train on 'ours')."""
     terminal_priority: tuple[str, ...] = ("timeout", "collision", "success")
     """Order in which simultaneous terminal events are resolved (code: timeout > collision > success)."""
     orca: OrcaConfig = field(default_factory=OrcaConfig)
@@ -127,6 +134,8 @@ class SimConfig:
             raise ValueError("time_step and time_limit must be positive (seconds)")
         if self.timeout_rule not in TIMEOUT_RULES:
             raise ValueError(f"timeout_rule must be one of {TIMEOUT_RULES}, got {self.timeout_rule!r}")
+        if self.case_seeds not in CASE_SEEDS:
+            raise ValueError(f"case_seeds must be one of {CASE_SEEDS}, got {self.case_seeds!r}")
         if self.regoal_count not in REGOAL_COUNTS:
             raise ValueError(f"regoal_count must be one of {REGOAL_COUNTS}, got {self.regoal_count!r}")
         if self.timeout_rule == "reference" and self.time_limit - 1.0 <= 0:

@@ -128,7 +128,7 @@ class BatchCrowdSim:
         if self.human_num != cfg.human_num:
             raise ValueError(f"this batch holds {self.human_num} humans per episode; the {cfg.scenario} "
                              f"cases have {cfg.human_num}")
-        rng = case_rng(phase, case_id)
+        rng = case_rng(phase, case_id, cfg.case_seeds)
         crowd = generate_crowd(rng, cfg)
         self._start(index, rng, phase, case_id, crowd.position, crowd.goal, crowd.radius,
                     cfg.robot_start, cfg.robot_goal)

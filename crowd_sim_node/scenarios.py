@@ -4,6 +4,10 @@ A phase and a case id fully determine an episode: :func:`case_rng` seeds a dedic
 ``numpy.random.Generator`` from (phase, case id), and every random draw of that episode (the initial
 crowd, every later re-goal) comes from it. Phases never share a stream, so train, val and test crowds
 never coincide (the reference code leaks 1000 test configurations into training).
+
+``SimConfig.case_seeds='reference'`` draws instead from the reference code's stream, ``RandomState(base + case)``
+in the same order (per circle human and try: angle, x noise, y noise; per square human: side, start tries, goal
+tries; then every new goal in step and human order): the paper's own test crowds.
 """
 from __future__ import annotations
 
@@ -20,12 +24,20 @@ _SEED_SALT = 0x5D9_D0_2021  # a fixed project constant, so our cases are ours an
 PROTOCOL_CASES = {"val": 100, "test": 1000}
 
 
-def case_rng(phase: str, case_id: int) -> np.random.Generator:
-    """The episode's own generator; distinct for every (phase, case id)."""
+#: The reference code's numpy seed of case k is base + k (``crowd_sim.py`` reset; its case counters wrap at the
+#: 100 val and 1000 test cases, ours do not).
+REFERENCE_SEED_BASES = {"train": 2010, "val": 10, "test": 2100}
+
+
+def case_rng(phase: str, case_id: int, case_seeds: str = "ours") -> np.random.Generator | np.random.RandomState:
+    """The episode's own generator; distinct for every (phase, case id) ('ours'), or the reference code's
+    ``RandomState(base + case)`` ('reference')."""
     if phase not in PHASES:
         raise ValueError(f"phase must be one of {PHASES}, got {phase!r}")
     if not isinstance(case_id, (int, np.integer)) or case_id < 0:
         raise ValueError(f"case id must be a non-negative integer, got {case_id!r}")
+    if case_seeds == "reference":
+        return np.random.RandomState(REFERENCE_SEED_BASES[phase] + int(case_id))
     seq = np.random.SeedSequence([_SEED_SALT, PHASES.index(phase), int(case_id)])
     return np.random.Generator(np.random.PCG64(seq))
 

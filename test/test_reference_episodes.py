@@ -143,3 +143,25 @@ def test_the_old_behaviour_does_not_replay_the_reference(overrides, what):
         except AssertionError:
             failures += 1
     assert failures >= 5, what
+
+
+@pytest.mark.parametrize("scenario", ["simple", "complex"])
+def test_reference_case_seeds_draw_the_reference_crowds_and_new_goals(scenario):
+    """``case_seeds='reference'``: test case k, drawn from the reference code's RandomState(2100 + k) in its order,
+    is the recorded episode's starting crowd exactly, and every new goal the simulator draws itself (no replayed
+    goals) is the recorded goal of that step exactly, in all 50 episodes."""
+    data = _load(scenario)
+    sim = CrowdSim(_config(data, case_seeds="reference"))
+    regoals = 0
+    for ep in data["episodes"]:
+        assert ep["seed"] == 2100 + ep["case"]
+        obs = sim.reset("test", ep["case"])
+        init = np.asarray(ep["init"]["humans"])
+        np.testing.assert_array_equal(obs.humans[:, 0:2], init[:, 0:2])
+        np.testing.assert_array_equal(sim._batch.human_goal[0], init[:, 2:4])
+        for t, st in enumerate(ep["traj"]):
+            np.testing.assert_array_equal(sim._batch.human_goal[0], np.asarray(st["goals"]),
+                                          err_msg=f"case {ep['case']} step {t}")
+            res = sim.step(st["a"])
+            regoals += int(res.regoaled.sum())
+    assert regoals > 10  # the comparison covered drawn goals, not only the starting ones
