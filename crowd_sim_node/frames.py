@@ -122,3 +122,49 @@ def translated_no_rotation(robot, humans):
     py = humans[..., 1] - robot[..., None, 1]
     humans_t = xp.stack([px, py, humans[..., 2], humans[..., 3], humans[..., 4]], -1)
     return robot_t, humans_t
+
+
+class EpisodeFrame:
+    """The world turned once per goal: the origin at the midpoint of the robot's position when the goal arrived and
+    the goal, the +y axis from that position to the goal (the benchmark's own world: start (0, -4), goal (0, 4)).
+
+    A model trained in the benchmark's world sees every goal, in any direction and at any place, as a training
+    goal, while the robot's drift off its start-goal line stays visible (a per-step goal frame re-rotates it away).
+    In the benchmark it is the identity, exactly: :meth:`to_episode` and :meth:`velocity_to_world` return their
+    inputs unchanged.
+    """
+
+    def __init__(self, start, goal) -> None:
+        """:param start: (2,) the robot's world position when the goal arrived, m. :param goal: (2,) m."""
+        start, goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
+        self.goal = goal.copy()
+        self.origin = (start + goal) / 2
+        # the rotation that takes the start-goal direction onto +y
+        self.angle = math.pi / 2 - math.atan2(goal[1] - start[1], goal[0] - start[0])
+        self.identity = self.angle == 0.0 and not self.origin.any()
+        self._c, self._s = math.cos(self.angle), math.sin(self.angle)
+
+    def _rotate(self, x, y, sign: float = 1.0):
+        c, s = self._c, sign * self._s
+        return x * c - y * s, x * s + y * c
+
+    def to_episode(self, robot: np.ndarray, humans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame robot (9,) and humans (N, 5) in the episode frame (positions, velocities, goal, heading)."""
+        if self.identity:
+            return robot, humans
+        ox, oy = self.origin
+        r = robot.copy()
+        r[0], r[1] = self._rotate(robot[0] - ox, robot[1] - oy)
+        r[2], r[3] = self._rotate(robot[2], robot[3])
+        r[5], r[6] = self._rotate(robot[5] - ox, robot[6] - oy)
+        r[8] = math.atan2(math.sin(robot[8] + self.angle), math.cos(robot[8] + self.angle))
+        h = humans.copy()
+        h[:, 0], h[:, 1] = self._rotate(humans[:, 0] - ox, humans[:, 1] - oy)
+        h[:, 2], h[:, 3] = self._rotate(humans[:, 2], humans[:, 3])
+        return r, h
+
+    def velocity_to_world(self, velocity: np.ndarray) -> np.ndarray:
+        """An episode-frame velocity (2,) in the world frame, m/s."""
+        if self.identity:
+            return velocity
+        return np.array(self._rotate(velocity[0], velocity[1], -1.0), dtype=np.float64)

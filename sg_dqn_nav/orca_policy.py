@@ -12,7 +12,7 @@ import pyrvo
 from crowd_sim_node.config import OrcaConfig
 from crowd_sim_node.orca import preferred_velocity
 
-from .policy import validate_state
+from .policy import EpisodeFrameTracker, validate_state
 
 
 class OrcaPolicy:
@@ -24,12 +24,19 @@ class OrcaPolicy:
         self.time_step = time_step
         self.safety_space = safety_space
         self._sim: pyrvo.RVOSimulator | None = None
+        self.episode_frame = EpisodeFrameTracker()
+        """ORCA decides in the episode frame too (the same contract as every policy; RVO2 itself has no preferred
+        direction, so this changes its answer only by rounding)."""
 
     def reset(self) -> None:
         self._sim = None
+        self.episode_frame.reset()
 
     def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
-        robot, humans = validate_state(robot, humans)
+        robot, humans = self.episode_frame.to_episode(*validate_state(robot, humans))
+        return self.episode_frame.velocity_to_world(self._decide(robot, humans))
+
+    def _decide(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         c = self.cfg
         n = humans.shape[0]
         if self._sim is None or self._sim.get_num_agents() != n + 1:

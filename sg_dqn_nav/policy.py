@@ -5,6 +5,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from crowd_sim_node.frames import EpisodeFrame
+
 
 @runtime_checkable
 class Policy(Protocol):
@@ -39,3 +41,33 @@ def validate_state(robot: np.ndarray, humans: np.ndarray) -> tuple[np.ndarray, n
     if not (np.isfinite(robot).all() and np.isfinite(humans).all()):
         raise ValueError("state contains NaN or inf (check the odometry and the crowd message)")
     return robot, humans
+
+
+class EpisodeFrameTracker:
+    """A policy's episode frame (:class:`crowd_sim_node.frames.EpisodeFrame`): taken from the robot's position when a
+    goal first appears (the first state after :meth:`reset`, or a state whose goal differs from the last one), and
+    kept until the next goal. Every policy decides in it, whatever its input frame, so that a rotated and shifted
+    scene gives the rotated command; in the benchmark it is the identity."""
+
+    def __init__(self, heading: float | None = None) -> None:
+        """:param heading: if given, the robot's heading in the episode frame is replaced by it (rad): a model that
+            does not read the heading of its holonomic robot was trained with this constant there
+            (``SimConfig.robot_theta``), and a real robot's yaw would put the reference input out of distribution."""
+        self.frame: EpisodeFrame | None = None
+        self.heading = heading
+
+    def reset(self) -> None:
+        self.frame = None
+
+    def to_episode(self, robot: np.ndarray, humans: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """A validated world-frame state in the current goal's episode frame (a new goal starts a new frame)."""
+        if self.frame is None or not np.array_equal(self.frame.goal, robot[5:7]):
+            self.frame = EpisodeFrame(robot[0:2], robot[5:7])
+        robot, humans = self.frame.to_episode(robot, humans)
+        if self.heading is not None and robot[8] != self.heading:
+            robot = robot.copy()
+            robot[8] = self.heading
+        return robot, humans
+
+    def velocity_to_world(self, velocity: np.ndarray) -> np.ndarray:
+        return velocity if self.frame is None else self.frame.velocity_to_world(velocity)

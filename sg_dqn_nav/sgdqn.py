@@ -17,7 +17,7 @@ from crowd_sim_node.frames import (N_ACTIONS, N_HEADINGS, N_SPEEDS, action_table
 from . import __version__
 from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
 from .planner import PlannerConfig, RolloutPlanner
-from .policy import validate_state
+from .policy import EpisodeFrameTracker, validate_state
 
 CHECKPOINT_FORMAT = "sg_dqn_nav/checkpoint-1"
 FRAME = "goal_aligned"
@@ -250,14 +250,27 @@ class TracedDecisionPolicy:
     _plan_world: _TracedBuckets
     input_frame: str = "goal"
     last_action: int | None = None
+    _episode: EpisodeFrameTracker | None = None
+
+    @property
+    def episode_frame(self) -> EpisodeFrameTracker:
+        """The episode frame every decision is made in (``sg_dqn_nav.policy.EpisodeFrameTracker``); a model that does
+        not read the heading gets its training's constant heading there."""
+        if self._episode is None:
+            ck = self.checkpoint
+            model_cfg = getattr(ck, "model_config", None) or ck.q_net.cfg
+            heading = None if model_cfg.use_heading else ck.sim_config.robot_theta
+            self._episode = EpisodeFrameTracker(heading)
+        return self._episode
 
     def reset(self) -> None:
         self.last_action = None
+        self.episode_frame.reset()
 
     def _planning_frame_batch(self, robot: np.ndarray, humans: np.ndarray
                               ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One validated world-frame state as a planning-frame batch of one: robot (1, 9), humans (1, N, 5), mask."""
-        robot, humans = validate_state(robot, humans)
+        robot, humans = self.episode_frame.to_episode(*validate_state(robot, humans))
         rg, hg = to_planning_frame(torch.as_tensor(robot, dtype=torch.float32)[None],
                                    torch.as_tensor(humans, dtype=torch.float32)[None], self.input_frame)
         return rg, hg, torch.ones(1, hg.shape[1], dtype=torch.bool)
@@ -271,13 +284,13 @@ class TracedDecisionPolicy:
     def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         """:param robot: (9,) world frame. :param humans: (N, 5) world frame, N >= 0.
         :return: (2,) world-frame velocity, m/s."""
-        robot, humans = validate_state(robot, humans)
+        robot, humans = self.episode_frame.to_episode(*validate_state(robot, humans))
         r = torch.as_tensor(robot, dtype=torch.float32)[None]
         h = torch.as_tensor(humans, dtype=torch.float32)[None]
         action = int(self._plan_world(r, h).item())
         self.last_action = action
-        world = planning_frame_to_world(self._actions_float64[action], robot, self.input_frame)
-        return np.asarray(world, dtype=np.float64)
+        velocity = planning_frame_to_world(self._actions_float64[action], robot, self.input_frame)
+        return np.asarray(self.episode_frame.velocity_to_world(velocity), dtype=np.float64)
 
 
 class SGDQNPolicy(TracedDecisionPolicy):

@@ -129,3 +129,81 @@ def test_a_reference_frame_model_trains_saves_its_frame_and_commands_world_fixed
         robot, humans = (torch.tensor(x, dtype=torch.float32)[None] for x in (obs.robot, obs.humans))
         assert int(decide.plan(robot, humans, torch.ones(1, 5, dtype=torch.bool))) == policy_obj.last_action
         obs = sim.step(v).observation
+
+
+def _rigid(robot: np.ndarray, humans: np.ndarray, phi: float, shift: np.ndarray):
+    """The scene turned by ``phi`` about the origin and shifted: positions, velocities, goal and heading."""
+    c, s = math.cos(phi), math.sin(phi)
+    rot = np.array([[c, -s], [s, c]])
+    r, h = robot.copy(), humans.copy()
+    r[0:2], r[2:4], r[5:7] = rot @ robot[0:2] + shift, rot @ robot[2:4], rot @ robot[5:7] + shift
+    r[8] = robot[8] + phi
+    h[:, 0:2] = humans[:, 0:2] @ rot.T + shift
+    h[:, 2:4] = humans[:, 2:4] @ rot.T
+    return r, h, rot
+
+
+def _policy(policy: str, input_frame: str, tmp_path):
+    if policy == "orca":
+        return make_policy("orca", SIM)
+    from sg_dqn_nav.learners import make_learner
+
+    cfg = TrainConfig(policy=policy, input_frame=input_frame, planning_depth=0 if policy == "dueling_dqn" else 1)
+    path = make_learner(policy, cfg, SIM, [11]).save_seed_checkpoint(0, tmp_path / f"{policy}.pt", SIM,
+                                                                     {"policy": policy})
+    return make_policy(policy, SIM, model=path)
+
+
+@pytest.mark.parametrize("policy,input_frame", [(p, f) for p in ("sg_dqn", "dueling_dqn", "lm_sarl", "mp_rgl")
+                                                for f in ("goal", "reference")] + [("mp_rgl", "translated"),
+                                                                                   ("orca", "goal")])
+def test_a_rotated_and_shifted_scene_gives_the_rotated_commands(policy, input_frame, tmp_path):
+    """The episode frame: an episode driven in the benchmark, then replayed turned and shifted by random rigid
+    motions (a new goal in another direction and place), gives the same decisions, turned (every learned method in
+    every input frame, and ORCA); in the benchmark the episode frame is the identity."""
+    agent = _policy(policy, input_frame, tmp_path)
+    sim = CrowdSim(SIM)
+    obs = sim.reset("test", 7)
+    agent.reset()
+    states, commands, chosen = [], [], []
+    for _ in range(10):
+        states.append((obs.robot.copy(), obs.humans.copy()))
+        commands.append(agent.predict(obs.robot, obs.humans))
+        chosen.append(getattr(agent, "last_action", None))
+        assert agent.episode_frame.frame.identity
+        res = sim.step(commands[-1])
+        obs = res.observation
+        if res.done:
+            break
+    rng = np.random.default_rng(8)
+    for _ in range(4):
+        phi, shift = rng.uniform(-math.pi, math.pi), rng.uniform(-20, 20, 2)
+        agent.reset()
+        for (robot, humans), v, a in zip(states, commands, chosen):
+            r, h, rot = _rigid(robot, humans, phi, shift)
+            got = agent.predict(r, h)
+            assert getattr(agent, "last_action", None) == a
+            np.testing.assert_allclose(got, rot @ v, atol=1e-6)
+
+
+def test_the_episode_frame_is_the_identity_in_the_benchmark_and_follows_a_new_goal():
+    from crowd_sim_node.frames import EpisodeFrame
+    from sg_dqn_nav.policy import EpisodeFrameTracker
+
+    robot, humans = world_state(np.random.default_rng(9))
+    frame = EpisodeFrame((0.0, -4.0), (0.0, 4.0))
+    r, h = frame.to_episode(robot, humans)
+    assert frame.identity and r is robot and h is humans
+    v = robot[2:4]
+    assert frame.velocity_to_world(v) is v
+    # a goal 5 m east of a robot at (10, 10): the episode frame puts the robot at (0, -2.5), the goal at (0, 2.5)
+    tracker = EpisodeFrameTracker()
+    start = np.array([10.0, 10.0, 0, 0, 0.3, 15.0, 10.0, 1.0, 0.0])
+    r, _ = tracker.to_episode(start, humans)
+    np.testing.assert_allclose(r[[0, 1, 5, 6, 8]], [0, -2.5, 0, 2.5, math.pi / 2], atol=1e-12)
+    np.testing.assert_allclose(tracker.velocity_to_world(np.array([0.0, 1.0])), [1.0, 0.0], atol=1e-12)
+    moved = start.copy()
+    moved[0] = 12.0  # the same goal: the frame stays (the robot's progress shows)
+    np.testing.assert_allclose(tracker.to_episode(moved, humans)[0][:2], [0, -0.5], atol=1e-12)
+    moved[5:7] = (12.0, 0.0)  # a new goal: a new frame from the robot's position now
+    np.testing.assert_allclose(tracker.to_episode(moved, humans)[0][[0, 1, 5, 6]], [0, -5, 0, 5], atol=1e-12)
