@@ -483,3 +483,32 @@ def test_sim_markers_follow_marker_period_and_are_not_built_for_nobody(context, 
         stamps = [m.markers[0].header.stamp.sec * 10**9 + m.markers[0].header.stamp.nanosec for m in got]
         assert stamps == [0, round(sim.records[0].time * 1e9)]
     assert sim.records[0].outcome in ("success", "collision", "timeout") and states > 10
+
+
+def test_the_planner_decides_in_the_episode_frame_of_its_goal(context, tmp_path):
+    """A model with the reference code's world-axes input, on a robot whose goal lies in another direction and
+    place: the planner turns the world once when the goal arrives (from the robot's position then), so its command
+    is the benchmark scene's command turned with the scene."""
+    from sg_dqn_nav.learners import make_learner
+    from sg_dqn_nav.train import TrainConfig
+
+    sim = SimConfig.for_scenario("simple")
+    model = make_learner("sg_dqn", TrainConfig(input_frame="reference"), sim, [5]).save_seed_checkpoint(
+        0, tmp_path / "reference.pt", sim, {})
+    phi, shift = 2.1, np.array([7.0, -3.0])
+    rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+    robot, humans = ROBOT.copy(), HUMANS.copy()
+    robot[0:2], robot[5:7], robot[8] = rot @ ROBOT[0:2] + shift, rot @ ROBOT[5:7] + shift, ROBOT[8] + phi
+    humans[:, 0:2], humans[:, 2:4] = HUMANS[:, 0:2] @ rot.T + shift, HUMANS[:, 2:4] @ rot.T
+    planner = _planner(context, policy="sg_dqn", model=str(model), lockstep=True)
+    probe = StateProbe(context=context)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(robot[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    answer = probe.next_command()
+    probe.publish_state(robot, humans, 250_000_000)
+    twist = spin_future(executor, answer, what="a command")
+    bench_robot = odometry_to_robot(_odom_of(ROBOT), ROBOT[5:7], 0.3, 1.0)
+    expected = make_policy("sg_dqn", sim, str(model)).predict(bench_robot, pointcloud_to_humans(_cloud_of(HUMANS))[0])
+    assert np.linalg.norm(expected) > 0.1
+    np.testing.assert_allclose(twist_to_velocity(twist, robot[8]), rot @ expected, atol=1e-5)
