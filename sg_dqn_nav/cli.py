@@ -49,7 +49,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         source = {"crowd_file": str(args.crowd)} if crowds is not None else {"phase": args.phase,
                                                                              "first_case": args.first_case}
-        payload = dict(metrics, policy=args.policy, scenario=args.scenario, **source,
+        payload = dict(metrics, policy=args.policy, scenario=args.scenario, **source, case_seeds=cfg.case_seeds,
+                       model=None if args.model is None else str(args.model), seed=args.seed,
                        episodes=[r.to_dict() for r in records])
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(payload))
@@ -96,8 +97,10 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_se
             ("Run Time(ms)", "run_time_ms", 2)]
     for scenario in scenarios:
         rows = sweep_rows(manifest, scenario)
-        print(f"{scenario} scenario, test cases 0..{manifest['spec']['test_cases'] - 1}, mean +- std over seeds "
-              f"({source})")
+        crowds = (" (the reference code's test crowds, --sim case_seeds=reference)"
+                  if manifest["spec"].get("case_seeds") == "reference" else "")
+        print(f"{scenario} scenario, test cases 0..{manifest['spec']['test_cases'] - 1}{crowds}, mean +- std over "
+              f"seeds ({source})")
         print("| Method | seeds | " + " | ".join(c[0] for c in cols) + " |")
         print("|" + "---|" * (len(cols) + 2))
         for name, mean, std, n in rows:
@@ -368,6 +371,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "seed); one episode per crowd, the scenario's settings")
     p.add_argument("--model", default=None, help="checkpoint file for learned policies (default: shipped model)")
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
+    p.add_argument("--seed", type=_non_negative_int, default=None,
+                   help="the training seed of --model, recorded in --json (what `table --results` groups by)")
     add_flags(p, PlannerConfig, {"depth": "--planning-depth", "width": "--planning-width"}, unset=("depth", "width"),
               default_note={"depth": "default 1 for sg_dqn; dueling_dqn is always 0; lm_sarl / mp_rgl take none"})
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")

@@ -403,7 +403,7 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
             data = json.loads(Path(path).read_text())
             key = (data["policy"], data["scenario"])
             metrics = {k: float(data[k]) for k in METRICS}
-            cases.add((data.get("phase"), data["first_case"], int(data["cases"])))
+            cases.add((data.get("phase"), data["first_case"], int(data["cases"]), data.get("case_seeds", "ours")))
             seed = None if data.get("seed") is None else int(data["seed"])  # a sweep's or an archived result
         except OSError as exc:  # missing, a folder, unreadable
             raise ValueError(f"{path}: cannot read it ({exc.strerror or exc})") from None
@@ -417,13 +417,15 @@ def manifest_from_results(paths: list[str | Path]) -> dict:
         runs[str(i)] = {"policy": key[0], "scenario": key[1], "seed": seed, "model": data.get("model"),
                         "val": data.get("val"), "test_metrics": metrics, "file": str(path)}
     if len(cases) != 1:
-        raise ValueError(f"the files cover different cases (phase, first case, count): {sorted(cases, key=str)}")
-    phase, first, count = cases.pop()
+        raise ValueError(f"the files cover different cases (phase, first case, count, case seeds): "
+                         f"{sorted(cases, key=str)}")
+    phase, first, count, case_seeds = cases.pop()
     if phase != "test" or first != 0:
         raise ValueError(f"a table reports test cases 0..N-1; these files are {phase} cases from {first}")
     policies = list(dict.fromkeys(r["policy"] for r in runs.values()))
     scenarios = list(dict.fromkeys(r["scenario"] for r in runs.values()))
-    return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count}, "runs": runs}
+    return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count, "case_seeds": case_seeds},
+            "runs": runs}
 
 
 def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
@@ -435,7 +437,8 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
     runs, counts, seen = {}, {}, {}
     policies, scenarios = [], []
     for name, manifest in sources:
-        counts.setdefault(int(manifest["spec"]["test_cases"]), []).append(name)
+        spec = manifest["spec"]
+        counts.setdefault((int(spec["test_cases"]), spec.get("case_seeds", "ours")), []).append(name)
         policies += [p for p in manifest["spec"]["policies"] if p not in policies]
         scenarios += [s for s in manifest["spec"]["scenarios"] if s not in scenarios]
         for key, run in manifest["runs"].items():
@@ -449,12 +452,14 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
                 seen[ident] = run.get("file", name)
             runs[f"{name}:{key}"] = run
     if len(counts) > 1:
-        raise ValueError("the sources cover different test cases: "
-                         + "; ".join(f"0..{n - 1} in {', '.join(names)}" for n, names in sorted(counts.items())))
+        raise ValueError("the sources cover different test cases: " + "; ".join(
+            f"0..{n - 1} ({seeds} case seeds) in {', '.join(names)}" for (n, seeds), names in sorted(counts.items())))
     # Rows in the paper's order, whatever order the sources came in.
     policies.sort(key=lambda p: TABLE_POLICIES.index(p) if p in TABLE_POLICIES else len(TABLE_POLICIES))
     scenarios.sort(key=lambda s: ("simple", "complex").index(s) if s in ("simple", "complex") else 2)  # I, II
-    return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": next(iter(counts))}, "runs": runs}
+    count, case_seeds = next(iter(counts))
+    return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count, "case_seeds": case_seeds},
+            "runs": runs}
 
 
 def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
