@@ -37,7 +37,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         from crowd_sim_node.crowd_file import load_crowd_file
 
         crowds = load_crowd_file(args.crowd)  # before the model loads: a bad file fails fast
-    policy = make_policy(args.policy, cfg, args.model, args.planning_depth, args.planning_width)
+    policy = make_policy(args.policy, cfg, args.model, args.planning_depth, args.planning_width,
+                         terminal_mask=args.planning_terminal_mask)
     metrics, records = evaluate(policy, cfg, first_case=args.first_case, cases=args.cases,
                                 phase=args.phase, progress=not args.no_progress, crowds=crowds)
     if crowds is not None:
@@ -373,8 +374,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
     p.add_argument("--seed", type=_non_negative_int, default=None,
                    help="the training seed of --model, recorded in --json (what `table --results` groups by)")
-    add_flags(p, PlannerConfig, {"depth": "--planning-depth", "width": "--planning-width"}, unset=("depth", "width"),
-              default_note={"depth": "default 1 for sg_dqn; dueling_dqn is always 0; lm_sarl / mp_rgl take none"})
+    add_flags(p, PlannerConfig, {"depth": "--planning-depth", "width": "--planning-width",
+                                 "terminal_mask": "--planning-terminal-mask"},
+              unset=("depth", "width", "terminal_mask"),
+              default_note={"depth": "default 1 for sg_dqn; dueling_dqn is always 0; lm_sarl / mp_rgl take none",
+                            "terminal_mask": "default true for sg_dqn, false for lm_sarl / mp_rgl (as trained)"})
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")
     p.add_argument("--sim", action="append", default=[], metavar="KEY=VALUE",
                    help="override a simulator setting (crowd_sim_node.config.SimConfig; reward.X, orca.X), e.g. "

@@ -12,7 +12,8 @@ from .settings import PlannerConfig
 
 
 def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
-                planning_depth: int | None = None, planning_width: int | None = None) -> Policy:
+                planning_depth: int | None = None, planning_width: int | None = None,
+                terminal_mask: bool | None = None) -> Policy:
     """Build the policy ``name`` for the simulator config ``cfg``.
 
     :param model: a checkpoint for learned policies (default: the policy's shipped model of the scenario,
@@ -20,6 +21,9 @@ def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
     :param planning_depth: SG-DQN planning depth d (default 1 for sg_dqn; dueling_dqn is always 0; an sg_dqn
         checkpoint at depth 0 is the "SG-DQN evaluated at d = 0" ablation).
     :param planning_width: planning width k (default ``PlannerConfig.width``, 10).
+    :param terminal_mask: stop the bootstrap after a predicted collision or arrival (default: True for the Q
+        methods' planner, ``PlannerConfig.terminal_mask``; False for the value baselines' lookahead, as the
+        reference code); an evaluation-time switch.
     """
     if name == "orca":
         if model:
@@ -33,7 +37,8 @@ def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
             raise ValueError(f"{name} decides by a one-step lookahead over all 81 actions: it takes no "
                              f"--planning-depth / --planning-width")
         path = model or shipped_model(cfg.scenario, name)
-        return ValueLookaheadPolicy.from_file(path, expect_scenario=cfg.scenario, expect_policy=name)
+        return ValueLookaheadPolicy.from_file(path, expect_scenario=cfg.scenario, expect_policy=name,
+                                              terminal_mask=bool(terminal_mask))
     if name in LEARNED_POLICIES:
         from .sgdqn import SGDQNPolicy, shipped_model
 
@@ -42,6 +47,7 @@ def make_policy(name: str, cfg: SimConfig, model: str | Path | None = None,
             raise ValueError("dueling_dqn is SG-DQN at planning depth 0; use --policy sg_dqn for depth > 0")
         path = model or shipped_model(cfg.scenario, name)
         width = PlannerConfig.width if planning_width is None else planning_width
-        return SGDQNPolicy.from_file(path, depth=depth, width=width,
-                                     expect_scenario=cfg.scenario, name=name)
+        return SGDQNPolicy.from_file(path, depth=depth, width=width, expect_scenario=cfg.scenario, name=name,
+                                     terminal_mask=PlannerConfig.terminal_mask if terminal_mask is None
+                                     else terminal_mask)
     raise ValueError(f"unknown policy {name!r}: choose one of {POLICY_NAMES}")

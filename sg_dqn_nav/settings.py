@@ -25,7 +25,8 @@ class PlannerConfig:
     time_step: float = 0.25
     """s."""
     terminal_mask: bool = True
-    """Do not bootstrap past a predicted collision or arrival (the reference code does)."""
+    """Do not bootstrap past a predicted collision or arrival (consistent with training on terminal transitions;
+    the reference code's planner has no such mask: ``--planning-terminal-mask false`` evaluates without it)."""
 
     def __post_init__(self) -> None:
         if self.depth < 0 or self.width < 1:

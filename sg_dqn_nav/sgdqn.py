@@ -301,7 +301,7 @@ class SGDQNPolicy(TracedDecisionPolicy):
     """
 
     def __init__(self, checkpoint: Checkpoint, depth: int = PlannerConfig.depth, width: int = PlannerConfig.width,
-                 name: str | None = None) -> None:
+                 name: str | None = None, terminal_mask: bool = PlannerConfig.terminal_mask) -> None:
         trained_as = trained_policy(checkpoint)
         if depth > 0 and trained_as == "dueling_dqn":
             raise ValueError("this checkpoint was trained as dueling_dqn (planning depth 0, no environment model): "
@@ -313,7 +313,7 @@ class SGDQNPolicy(TracedDecisionPolicy):
         self._actions_float64 = self.planning_actions.double().numpy()  # the planner's table, for predict()
         self.planner = RolloutPlanner(
             checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.planning_actions, sim.reward,
-            PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
+            PlannerConfig(depth=depth, width=width, time_step=sim.time_step, terminal_mask=terminal_mask,
                           discount=0.9 ** (sim.time_step * sim.robot_v_pref)), self.input_frame)
         self._plan_world = _TracedBuckets(_WorldFramePlan(self.planner))
         self.name = name or ("sg_dqn" if depth > 0 else "dueling_dqn")
@@ -321,8 +321,10 @@ class SGDQNPolicy(TracedDecisionPolicy):
 
     @classmethod
     def from_file(cls, path: str | Path, depth: int = PlannerConfig.depth, width: int = PlannerConfig.width,
-                  expect_scenario: str | None = None, name: str | None = None) -> "SGDQNPolicy":
-        return cls(load_checkpoint(path, expect_scenario), depth=depth, width=width, name=name)
+                  expect_scenario: str | None = None, name: str | None = None,
+                  terminal_mask: bool = PlannerConfig.terminal_mask) -> "SGDQNPolicy":
+        return cls(load_checkpoint(path, expect_scenario), depth=depth, width=width, name=name,
+                   terminal_mask=terminal_mask)
 
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:

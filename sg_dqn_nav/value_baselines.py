@@ -504,10 +504,10 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
     ``predict`` runs a TorchScript trace of the whole decision per crowd-size bucket (5, 10, 20, 50; padded
     humans are masked out of every softmax, mean, map and reward), as SG-DQN's does; ``warm_up`` builds them."""
 
-    def __init__(self, checkpoint: ValueCheckpoint, name: str | None = None) -> None:
+    def __init__(self, checkpoint: ValueCheckpoint, name: str | None = None, terminal_mask: bool = False) -> None:
         self.checkpoint = checkpoint
         self.lookahead = make_lookahead(checkpoint.value_net, checkpoint.predictor, checkpoint.sim_config,
-                                        checkpoint.model_config)
+                                        checkpoint.model_config, terminal_mask)
         self._plan_world = _TracedBuckets(_WorldFrameLookahead(self.lookahead))
         self.input_frame = checkpoint.model_config.input_frame
         self.planning_actions = self.lookahead.actions
@@ -517,8 +517,8 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
 
     @classmethod
     def from_file(cls, path: str | Path, expect_scenario: str | None = None,
-                  expect_policy: str | None = None) -> "ValueLookaheadPolicy":
-        return cls(load_value_checkpoint(path, expect_scenario, expect_policy))
+                  expect_policy: str | None = None, terminal_mask: bool = False) -> "ValueLookaheadPolicy":
+        return cls(load_value_checkpoint(path, expect_scenario, expect_policy), terminal_mask=terminal_mask)
 
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:

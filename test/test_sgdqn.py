@@ -146,7 +146,7 @@ class StubModel(nn.Module):
 
 
 def hand_q_d(base: np.ndarray, c: float, d_goal: float, depth: int, k: int, reward_cfg: RewardConfig,
-             origin=(0.0, 0.0)) -> np.ndarray:
+             origin=(0.0, 0.0), terminal_mask: bool = True) -> np.ndarray:
     """Eq. 12 computed by hand for a scene without humans: returns Q^depth(s, a) for all 81 actions
     (NaN outside the top-k); the robot is at ``origin`` of the goal frame of the root, goal (d_goal0, 0)."""
     q = base + c * d_goal
@@ -163,23 +163,27 @@ def hand_q_d(base: np.ndarray, c: float, d_goal: float, depth: int, k: int, rewa
         done = d_next < reward_cfg.goal_radius
         if done:
             reward += reward_cfg.success_reward
-        child = hand_q_d(base, c, d_next, depth - 1, k, reward_cfg)
-        v_next = 0.0 if done else np.nanmax(child)
+        child = hand_q_d(base, c, d_next, depth - 1, k, reward_cfg, terminal_mask=terminal_mask)
+        v_next = 0.0 if done and terminal_mask else np.nanmax(child)
         out[a] = (depth * q[a] + reward + GAMMA * v_next) / (depth + 1)
     return out
 
 
-@pytest.mark.parametrize("depth,width", [(1, 10), (2, 4), (1, 81)])
-def test_planner_equals_eq12_on_a_hand_built_tree(depth, width):
+@pytest.mark.parametrize("depth,width,d_goal,terminal_mask", [(1, 10, 3.0, True), (2, 4, 3.0, True), (1, 81, 3.0, True),
+                                                               (1, 81, 0.4, True), (1, 81, 0.4, False)])
+def test_planner_equals_eq12_on_a_hand_built_tree(depth, width, d_goal, terminal_mask):
+    """Eq. 12; at 0.4 m from the goal some candidates arrive: with the terminal mask their bootstrap is zero,
+    without it (the reference planner, an evaluation-time switch) it is gamma max Q(s')."""
     torch.manual_seed(1)
     base = torch.randn(81) * 0.05
     c = -0.3
     rc = RewardConfig()
-    planner = RolloutPlanner(StubQ(base, c), StubModel(), ACTIONS, rc, PlannerConfig(depth=depth, width=width))
-    robot = torch.tensor([[0, 0, 0, 0, 0.3, 3.0, 0, 1.0, 0]], dtype=torch.float32)
+    planner = RolloutPlanner(StubQ(base, c), StubModel(), ACTIONS, rc,
+                             PlannerConfig(depth=depth, width=width, terminal_mask=terminal_mask))
+    robot = torch.tensor([[0, 0, 0, 0, 0.3, d_goal, 0, 1.0, 0]], dtype=torch.float32)
     humans = torch.zeros(1, 0, 5)
     mask = torch.zeros(1, 0, dtype=torch.bool)
-    expected = hand_q_d(base.double().numpy(), c, 3.0, depth, width, rc)
+    expected = hand_q_d(base.double().numpy(), c, d_goal, depth, width, rc, terminal_mask=terminal_mask)
     refined, top_a = planner._refined(robot, humans, mask, planner.q_values(robot, humans, mask), depth)
     got = np.full(81, np.nan)
     got[top_a[0].numpy()] = refined[0].numpy()
