@@ -1,0 +1,74 @@
+#!/usr/bin/env bash
+# Every committed seed's selected model (the files scripts/six_seed_tables.sh reads) evaluated on test cases 0..999
+# with extra `sg-dqn-nav evaluate` arguments, then Table I/II of the results.
+# Usage: scripts/evaluate_seeds.sh OUT POLICIES [EVALUATE ARGS...]
+#   OUT: folder of the per-seed results, <policy>_<scenario>_seed<N>.json (metrics and, per episode, case, outcome and
+#        time); a file that exists is not evaluated again (rerun to resume).
+#   POLICIES: e.g. "sg_dqn" or "orca lm_sarl mp_rgl dueling_dqn sg_dqn" (ORCA: one deterministic run).
+#   JOBS=K in the environment: K evaluations at once (default 1; one per core). CASES=N: fewer cases (a trial).
+set -euo pipefail
+REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+if [ -z "${SG_DQN_NAV_NO_BOOTSTRAP:-}" ]; then  # (set by a caller that runs this from a worktree with its own env)
+  "$REPO/scripts/bootstrap.sh" >/dev/null
+  # shellcheck disable=SC1091
+  . "$REPO/scripts/env.sh"
+fi
+cd "$REPO"
+OUT="$1"; POLICIES="$2"; shift 2
+JOBS="${JOBS:-1}"
+CASES="${CASES:-1000}"
+mkdir -p "$OUT"
+# One line per evaluation: policy scenario seed model ("-" seed and model for ORCA).
+POLICIES="$POLICIES" python - <<'PY' > "$OUT/.todo"
+import glob, json, os
+from pathlib import Path
+wanted = os.environ["POLICIES"].split()
+files = sorted(glob.glob("results/runs/*/test_metrics.json") + glob.glob("results/runs/*/seed_*/test_metrics.json")
+               + glob.glob("results/runs/sweep_*/*/seed_*/test_metrics.json"))
+if "orca" in wanted:
+    for scenario in ("simple", "complex"):
+        print("orca", scenario, "-", "-")
+for f in files:
+    if "_shipped" in f:  # not one of the six-seed runs (six_seed_tables.sh leaves it out too)
+        continue
+    d = json.loads(Path(f).read_text())
+    if "policy" not in d:  # the first sweep format names policy and seed by its folders
+        group, seed = Path(f).parent.parent.name, Path(f).parent.name
+        d["policy"] = next(p for p in ("sg_dqn", "dueling_dqn", "lm_sarl", "mp_rgl") if group.startswith(p + "_"))
+        d["scenario"], d["seed"] = group[len(d["policy"]) + 1:], int(seed[5:])
+    if d["policy"] not in wanted:
+        continue
+    folder = os.path.dirname(f)
+    found = ([os.path.join(folder, d["archived_model"])] if d.get("archived_model") else []) + \
+        sorted(glob.glob(folder + "/selected_ckpt_*.pt")) + [d.get("model") or ""]
+    model = next((m for m in found if m and os.path.exists(m)), None)
+    if model is None:
+        print(f"# {f}: its selected checkpoint was not committed ({d.get('model')}): left out")
+        continue
+    print(d["policy"], d["scenario"], d["seed"], model)
+PY
+grep '^#' "$OUT/.todo" >&2 || true
+evaluate_one() {
+  local policy=$1 scenario=$2 seed=$3 model=$4 out
+  if [ "$policy" = orca ]; then out="$OUT/orca_${scenario}.json"; else out="$OUT/${policy}_${scenario}_seed${seed}.json"; fi
+  [ -f "$out" ] && return 0
+  # shellcheck disable=SC2206  # EVALUATE_ARGS: the extra arguments, none with spaces (flags and KEY=VALUE)
+  local args=(--policy "$policy" --scenario "$scenario" --cases "$CASES" --first-case 0 --no-progress
+              --json "$out.tmp" $EVALUATE_ARGS)
+  [ "$policy" = orca ] || args+=(--model "$model" --seed "$seed")
+  sg-dqn-nav evaluate "${args[@]}" >/dev/null || { echo "FAILED: sg-dqn-nav evaluate ${args[*]}" >&2; return 1; }
+  # keep per episode what a paired comparison needs (case, outcome, time), not every step's reward
+  python -c 'import json, sys; d = json.load(open(sys.argv[1]))
+d["episodes"] = [{k: e[k] for k in ("case_id", "outcome", "time")} for e in d["episodes"]]
+json.dump(d, open(sys.argv[2], "w"))' "$out.tmp" "$out"
+  rm -f "$out.tmp"
+  echo "$out"
+}
+export -f evaluate_one
+export OUT CASES
+export EVALUATE_ARGS="$*"
+status=0
+grep -v '^#' "$OUT/.todo" | xargs -P "$JOBS" -L 1 bash -c 'evaluate_one "$@"' _ || status=$?
+rm -f "$OUT/.todo"
+sg-dqn-nav table --results "$OUT"/*.json
+exit "$status"
