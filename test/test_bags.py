@@ -264,6 +264,12 @@ def test_bags_rebuild_the_simulator_transitions(run):
             assert tr.reward[k] == pytest.approx(res.reward, abs=1e-6)
             obs = res.observation
         assert bool(tr.done[-1]) == (record.outcome in ("success", "collision"))
+        # a reference-input run indexes the executed velocity in the world-fixed action table
+        from crowd_sim_node.frames import action_table
+
+        ref = episode_transitions(path, input_frame="reference")
+        nearest = np.argmin(((tr.next_robot[:, None, 2:4] - action_table()[None]) ** 2).sum(-1), axis=1)
+        np.testing.assert_array_equal(ref.action, nearest)
 
 
 def test_training_prefilled_from_bags(run, tmp_path):
@@ -278,6 +284,10 @@ def test_training_prefilled_from_bags(run, tmp_path):
                       parallel_envs=2, replay_capacity=2000)
     best = train(cfg, tmp_path, progress=False, prefill=prefill_from_bags(out, SimConfig(), False))
     assert best.exists()
+    world = ReplayMemory(1000, 5, input_frame="reference")  # a reference-input run keeps world states
+    prefill_from_bags(out, SimConfig(), terminal_transitions=True)(world)
+    assert world.size == memory.size
+    np.testing.assert_allclose(world.robot[0, 0, 0:2].numpy(), [0.0, -4.0], atol=1e-6)
 
 
 def _broken_copies(run, tmp_path):

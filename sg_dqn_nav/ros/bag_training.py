@@ -6,8 +6,8 @@ rebuild world-frame transitions (s_k, a_k, r_k, s_{k+1}, done_k):
 
 - robot state s_k = [p_k, v_k, radius, goal, v_pref, theta] with v_k = (p_k - p_{k-1}) / dt (v_0 = 0),
   exact for the holonomic robot;
-- the executed velocity (p_{k+1} - p_k) / dt is snapped to the nearest of the 81 actions in the goal
-  frame of s_k (exact for SG-DQN's own bags; an approximation for a continuous policy such as ORCA,
+- the executed velocity (p_{k+1} - p_k) / dt is snapped to the nearest of the 81 actions in the planning
+  frame of the run's input frame (the goal frame of s_k, or the world for 'reference') (exact for SG-DQN's own bags; an approximation for a continuous policy such as ORCA,
   which is harmless for the environment model, whose targets do not depend on the action);
 - radius and v_pref come from the scenario named in the bag's metadata.
 """
@@ -50,8 +50,9 @@ def _first_per_stamp(stamps: list[int]) -> list[int]:
     return keep
 
 
-def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None) -> Transitions:
-    """The transitions of one episode bag; ValueError when the bag is incomplete or inconsistent."""
+def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None, input_frame: str = "goal") -> Transitions:
+    """The transitions of one episode bag, actions indexed in the planning frame of ``input_frame``; ValueError when
+    the bag is incomplete or inconsistent."""
     from .bags import read_bag
 
     ep = read_bag(path, trajectory=True)
@@ -75,11 +76,14 @@ def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None) -> T
     humans = np.stack([np.asarray(h, dtype=np.float64) for h in ep.humans])
     # The executed velocity of step k in the goal frame of s_k: to_goal_frame rotates relative positions, so a
     # pseudo-human at p_k + v_{k+1} comes out at v_{k+1}; then snap it to the nearest action.
-    executed = np.zeros((T, 1, 5))
-    executed[:, 0, 0:2] = robot[:T, 0:2] + vel[1:]
-    _, tip = to_goal_frame(robot[:T], executed)
+    if input_frame == "reference":  # actions fixed in the world (the episode frame of the benchmark)
+        planned = vel[1:]
+    else:
+        executed = np.zeros((T, 1, 5))
+        executed[:, 0, 0:2] = robot[:T, 0:2] + vel[1:]
+        planned = to_goal_frame(robot[:T], executed)[1][:, 0, 0:2]
     table = action_table(cfg.robot_v_pref)
-    action = np.argmin(((tip[:, 0, None, 0:2] - table[None]) ** 2).sum(-1), axis=1)
+    action = np.argmin(((planned[:, None, :] - table[None]) ** 2).sum(-1), axis=1)
     done = np.zeros(T, dtype=bool)
     if record.outcome in ("success", "collision"):
         done[-1] = True
@@ -87,13 +91,13 @@ def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None) -> T
                        done.astype(np.float64), done.copy())
 
 
-def transitions_from_bags(folder: str | Path, sim_cfg: SimConfig) -> Transitions:
+def transitions_from_bags(folder: str | Path, sim_cfg: SimConfig, input_frame: str = "goal") -> Transitions:
     """All episodes of a folder of bags, concatenated; refuses bags of another crowd size."""
     from .bags import find_bags
 
     parts = []
     for path in find_bags(folder):
-        tr = episode_transitions(path, sim_cfg)
+        tr = episode_transitions(path, sim_cfg, input_frame)
         if tr.humans.shape[1] != sim_cfg.human_num:
             raise ValueError(f"{path} has {tr.humans.shape[1]} humans; the {sim_cfg.scenario} scenario has "
                              f"{sim_cfg.human_num}")
@@ -105,7 +109,7 @@ def prefill_from_bags(folder: str | Path, sim_cfg: SimConfig, terminal_transitio
     """A ``prefill(memory)`` callable for :func:`sg_dqn_nav.train.train_seeds`: every seed's replay memory
     receives the same recorded transitions."""
     def prefill(memory) -> None:
-        tr = transitions_from_bags(folder, sim_cfg)
+        tr = transitions_from_bags(folder, sim_cfg, memory.input_frame)
         keep = np.ones(len(tr), bool) if terminal_transitions else ~tr.terminal_step
         for s in range(memory.seeds):
             memory.add(tr.robot[keep], tr.humans[keep], tr.action[keep], tr.reward[keep], tr.next_robot[keep],
