@@ -317,10 +317,13 @@ def _parse_overrides(items: list[str]) -> dict:
 
     from crowd_sim_node.config import typed_setting
 
+    from .settings import RENAMED_SETTINGS
+
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     out: dict = {}
     for item in items:
         key, sep, value = item.partition("=")
+        key = RENAMED_SETTINGS.get(key, key)  # an old name (archived commands) means the setting it became
         if not sep or key not in fields:
             raise ValueError(f"--set expects KEY=VALUE with KEY one of {sorted(fields)}, got {item!r}")
         out[key] = typed_setting(key, value, type(getattr(TrainConfig(), key)), "--set")

@@ -7,9 +7,12 @@ it. The dynamics, reward and outcomes are :class:`crowd_sim_node.CrowdSim`'s (no
   ``[px, py, vx, vy, radius, gx, gy, v_pref, theta]`` and humans ``[px, py, vx, vy, radius]`` in m, m/s, rad;
   ``frame="goal"``: the goal-aligned robot-centric frame of :func:`crowd_sim_node.frames.to_goal_frame`
   (x axis from the robot to its goal).
-- Action: ``Discrete(81)`` (default): our action table (stop, then 16 headings x 5 speeds, headings relative to
-  the goal direction), what the learned policies choose from; ``action_type="velocity"``: ``Box((2,))``, a
-  world-frame velocity in m/s, scaled down to v_pref by the simulator when faster.
+- Action: ``Discrete(81)`` (default): our action table (stop, then 16 headings x 5 speeds), what the learned policies
+  choose from: headings relative to the goal direction (``action_frame="goal"``, the default, as a goal-frame model's
+  ``last_action``) or fixed in the world (``action_frame="reference"``, as a reference-input model's and the
+  reference code's); ``action_type="velocity"``: ``Box((2,))``, a world-frame velocity in m/s, scaled down to v_pref
+  by the simulator when faster. The cases are the benchmark's, whose world is the episode frame of every policy
+  (``crowd_sim_node.frames.EpisodeFrame``): a policy's ``predict`` here is exactly ``evaluate``'s.
 - ``reset(options={"phase": "test", "case": 17})`` is exactly case 17 of the test cases (``evaluate``'s
   episode for that case); ``reset(seed=s)`` alone draws a training case from ``s``, deterministically.
 - ``terminated`` on success or collision, ``truncated`` at the time limit; ``info``: ``outcome``, ``time`` (s),
@@ -28,7 +31,7 @@ from gymnasium import spaces
 
 from crowd_sim_node.config import PHASES, SimConfig
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
-from crowd_sim_node.frames import N_ACTIONS, action_table, goal_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import N_ACTIONS, action_table, planning_frame_to_world, to_goal_frame
 
 ENV_ID = "sg_dqn_nav/CrowdNav-v0"
 #: Training cases drawn by ``reset(seed=s)`` come from ids 0 .. TRAIN_CASES - 1.
@@ -41,9 +44,14 @@ class CrowdNavEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
     def __init__(self, scenario: str = "simple", frame: str = "world", action_type: str = "discrete",
-                 render_mode: str | None = None, sim_config: SimConfig | None = None) -> None:
+                 render_mode: str | None = None, sim_config: SimConfig | None = None,
+                 action_frame: str = "goal") -> None:
         if frame not in ("world", "goal"):
             raise ValueError(f"frame must be 'world' or 'goal', got {frame!r}")
+        if action_frame not in ("goal", "reference"):
+            raise ValueError(f"action_frame must be 'goal' (headings relative to the goal) or 'reference' (fixed in "
+                             f"the world), got {action_frame!r}")
+        self.action_frame = action_frame
         if action_type not in ("discrete", "velocity"):
             raise ValueError(f"action_type must be 'discrete' or 'velocity', got {action_type!r}")
         if render_mode not in (None, "rgb_array"):
@@ -59,7 +67,8 @@ class CrowdNavEnv(gymnasium.Env):
         v = self.cfg.robot_v_pref
         self.action_space = (spaces.Discrete(N_ACTIONS) if action_type == "discrete"
                              else spaces.Box(-v, v, (2,), np.float64))
-        # (81, 2) goal frame: the float32 table the learned policies plan with, as SGDQNPolicy.predict sends it
+        # (81, 2) in the planning frame of action_frame: the float32 table the learned policies plan with, as
+        # SGDQNPolicy.predict sends it
         self._actions = action_table(v).astype(np.float32).astype(np.float64)
         self._world: Observation | None = None
         self._trail: list[np.ndarray] = []
@@ -103,7 +112,7 @@ class CrowdNavEnv(gymnasium.Env):
             index = np.asarray(action)
             if index.shape != () or not np.issubdtype(index.dtype, np.integer) or not 0 <= int(index) < N_ACTIONS:
                 raise ValueError(f"action must be an integer in [0, {N_ACTIONS}), got {action!r}")
-            return goal_frame_to_world(self._actions[int(index)], robot)
+            return planning_frame_to_world(self._actions[int(index)], robot, self.action_frame)
         velocity = np.asarray(action, dtype=np.float64)
         if velocity.shape != (2,) or not np.isfinite(velocity).all():
             raise ValueError(f"action must be a finite world-frame velocity (vx, vy) in m/s, got {action!r}")
@@ -183,14 +192,14 @@ class CrowdNavVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int, scenario: str = "simple", frame: str = "world",
-                 action_type: str = "discrete", sim_config: SimConfig | None = None) -> None:
+                 action_type: str = "discrete", sim_config: SimConfig | None = None, action_frame: str = "goal") -> None:
         from gymnasium.vector.utils import batch_space
 
         from crowd_sim_node.env import BatchCrowdSim
 
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-        self.single = CrowdNavEnv(scenario, frame, action_type, None, sim_config)  # spaces, actions, frame
+        self.single = CrowdNavEnv(scenario, frame, action_type, None, sim_config, action_frame)  # spaces, actions
         self.cfg, self.num_envs = self.single.cfg, num_envs
         self.batch = BatchCrowdSim(self.cfg, num_envs)
         self.single_observation_space = self.single.observation_space

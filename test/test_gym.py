@@ -51,9 +51,20 @@ def test_a_test_case_through_the_env_is_evaluates_episode(policy_name):
     assert truncated == (record.outcome == "timeout")
 
 
-def test_discrete_actions_are_the_learned_policies_action_table():
-    policy = make_policy("sg_dqn", SIMPLE)
-    a = gymnasium.make("sg_dqn_nav/CrowdNav-v0", scenario="simple")
+@pytest.mark.parametrize("input_frame", ["goal", "reference"])
+def test_discrete_actions_are_the_learned_policies_action_table(input_frame, tmp_path):
+    """A model's chosen index through the discrete env (``action_frame`` = the model's input frame) is its command
+    through the velocity env: the same step."""
+    if input_frame == "goal":
+        policy = make_policy("sg_dqn", SIMPLE)
+    else:
+        from sg_dqn_nav.learners import make_learner
+        from sg_dqn_nav.train import TrainConfig
+
+        model = make_learner("sg_dqn", TrainConfig(input_frame="reference"), SIMPLE, [3]).save_seed_checkpoint(
+            0, tmp_path / "reference.pt", SIMPLE, {})
+        policy = make_policy("sg_dqn", SIMPLE, model=model)
+    a = gymnasium.make("sg_dqn_nav/CrowdNav-v0", scenario="simple", action_frame=input_frame)
     b = gymnasium.make("sg_dqn_nav/CrowdNav-v0", scenario="simple", action_type="velocity")
     oa, _ = a.reset(options={"phase": "val", "case": 3})
     ob, _ = b.reset(options={"phase": "val", "case": 3})
