@@ -40,7 +40,8 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     policy = make_policy(args.policy, cfg, args.model, args.planning_depth, args.planning_width,
                          terminal_mask=args.planning_terminal_mask)
     metrics, records = evaluate(policy, cfg, first_case=args.first_case, cases=args.cases,
-                                phase=args.phase, progress=not args.no_progress, crowds=crowds)
+                                phase=args.phase, progress=not args.no_progress, crowds=crowds,
+                                moved_scenes=args.moved_scenes)
     if crowds is not None:
         print(f"{args.policy} on {args.scenario} settings, {len(crowds)} crowd(s) from {args.crowd}")
     else:
@@ -52,6 +53,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
                                                                              "first_case": args.first_case}
         payload = dict(metrics, policy=args.policy, scenario=args.scenario, **source, case_seeds=cfg.case_seeds,
                        model=None if args.model is None else str(args.model), seed=args.seed,
+                       moved_scenes=args.moved_scenes,
                        episodes=[r.to_dict() for r in records])
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(payload))
@@ -377,6 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
     p.add_argument("--seed", type=_non_negative_int, default=None,
                    help="the training seed of --model, recorded in --json (what `table --results` groups by)")
+    p.add_argument("--moved-scenes", type=_non_negative_int, default=None, metavar="SEED",
+                   help="show the policy every episode turned by a random angle and shifted up to 50 m (drawn from "
+                        "SEED), its commands turned back: a goal in any direction and place")
     add_flags(p, PlannerConfig, {"depth": "--planning-depth", "width": "--planning-width",
                                  "terminal_mask": "--planning-terminal-mask"},
               unset=("depth", "width", "terminal_mask"),

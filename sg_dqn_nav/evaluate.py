@@ -53,12 +53,41 @@ def _run_from(sim: CrowdSim, policy: Policy, obs, case_id: int, trajectory: list
                                  min_separations=min_seps, decision_ms=decision_ms)
 
 
+class MovedScenes:
+    """``policy`` shown every episode turned about the origin by a random angle and shifted (a robot whose world is
+    not the simulator's: a ROS goal in any direction and place), its commands turned back. A new rigid motion per
+    episode (each :meth:`reset`), drawn from ``seed``: angle uniform in [-pi, pi), shift uniform in +-``reach`` m."""
+
+    def __init__(self, policy: Policy, seed: int, reach: float = 50.0) -> None:
+        self.policy, self.name = policy, policy.name
+        self._rng, self.reach = np.random.default_rng(seed), reach
+        self.reset()
+
+    def reset(self) -> None:
+        self.policy.reset()
+        angle = self._rng.uniform(-np.pi, np.pi)
+        self.angle, self.shift = angle, self._rng.uniform(-self.reach, self.reach, 2)
+        self._rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+
+    def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        rot, shift = self._rot, self.shift
+        r, h = np.array(robot, dtype=np.float64), np.array(humans, dtype=np.float64).reshape(-1, 5)
+        r[0:2], r[2:4], r[5:7] = rot @ r[0:2] + shift, rot @ r[2:4], rot @ r[5:7] + shift
+        r[8] = r[8] + self.angle
+        h[:, 0:2], h[:, 2:4] = h[:, 0:2] @ rot.T + shift, h[:, 2:4] @ rot.T
+        return rot.T @ np.asarray(self.policy.predict(r, h), dtype=np.float64)
+
+
 def evaluate(policy: Policy, cfg: SimConfig, first_case: int = 0, cases: int = 1000, phase: str = "test",
              progress: bool = True, on_episode: Callable[[EpisodeRecord], None] | None = None,
-             crowds: Sequence[CrowdSpec] | None = None) -> tuple[dict, list[EpisodeRecord]]:
+             crowds: Sequence[CrowdSpec] | None = None, moved_scenes: int | None = None
+             ) -> tuple[dict, list[EpisodeRecord]]:
     """Run cases ``first_case .. first_case + cases - 1`` of ``phase``, or, when ``crowds`` is given,
     one episode from each of those starting crowds (record ``case_id`` = index in ``crowds``);
-    returns (metrics, records)."""
+    returns (metrics, records). ``moved_scenes``: the policy sees each episode turned and shifted
+    (:class:`MovedScenes` with this seed)."""
+    if moved_scenes is not None:
+        policy = MovedScenes(policy, moved_scenes)
     if crowds is not None:
         if not crowds:
             raise ValueError("no crowds to run")

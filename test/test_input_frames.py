@@ -207,3 +207,19 @@ def test_the_episode_frame_is_the_identity_in_the_benchmark_and_follows_a_new_go
     np.testing.assert_allclose(tracker.to_episode(moved, humans)[0][:2], [0, -0.5], atol=1e-12)
     moved[5:7] = (12.0, 0.0)  # a new goal: a new frame from the robot's position now
     np.testing.assert_allclose(tracker.to_episode(moved, humans)[0][[0, 1, 5, 6]], [0, -5, 0, 5], atol=1e-12)
+
+
+@pytest.mark.parametrize("input_frame", ["goal", "reference"])
+def test_evaluate_on_moved_scenes_gives_the_benchmarks_episodes(input_frame, tmp_path):
+    """``evaluate --moved-scenes``: every episode turned and shifted by its own random rigid motion; a policy in the
+    episode frame drives the same episodes (outcome and time per case)."""
+    from sg_dqn_nav.evaluate import MovedScenes, evaluate
+
+    agent = _policy("sg_dqn", input_frame, tmp_path)
+    _, plain = evaluate(agent, SIM, cases=4, progress=False)
+    _, moved = evaluate(agent, SIM, cases=4, progress=False, moved_scenes=5)
+    assert [(r.outcome, r.time) for r in moved] == [(r.outcome, r.time) for r in plain]
+    wrapped = MovedScenes(agent, 5)
+    first = (wrapped.angle, *wrapped.shift)
+    wrapped.reset()
+    assert (wrapped.angle, *wrapped.shift) != first  # a new rigid motion per episode
