@@ -40,6 +40,17 @@ def _planner(context, **overrides):
     return PlannerNode(context=context, parameter_overrides=params(**{"policy": "orca", **overrides}))
 
 
+def _one_command(context, planner, robot, humans, stamp_ns):
+    """The planner's command to one state (robot (9,), humans (N, 5) at ``stamp_ns``) after the goal robot[5:7]."""
+    probe = StateProbe(context=context)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(robot[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    answer = probe.next_command()
+    probe.publish_state(robot, humans, stamp_ns)
+    return spin_future(executor, answer, what="a command")
+
+
 def test_planner_answers_a_state_with_the_policy_command(context):
     planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
     executor = executor_with(context, planner, probe)
@@ -138,13 +149,7 @@ def test_planner_without_a_policy_publishes_zero_and_says_why(context):
     planner = _planner(context, model="no_such_model.pt", lockstep=True,
                        require_policy=False)  # orca takes no model: build fails
     assert planner.policy is None and "takes no" in planner.policy_error
-    probe = StateProbe(context=context)
-    executor = executor_with(context, planner, probe)
-    probe.publish_goal(ROBOT[5:7])
-    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
-    answer = probe.next_command()
-    probe.publish_state(ROBOT, HUMANS, 0)
-    twist = spin_future(executor, answer)
+    twist = _one_command(context, planner, ROBOT, HUMANS, 0)
     assert (twist.linear.x, twist.linear.y) == (0.0, 0.0)
 
 
@@ -501,13 +506,7 @@ def test_the_planner_decides_in_the_episode_frame_of_its_goal(context, tmp_path)
     robot[0:2], robot[5:7], robot[8] = rot @ ROBOT[0:2] + shift, rot @ ROBOT[5:7] + shift, ROBOT[8] + phi
     humans[:, 0:2], humans[:, 2:4] = HUMANS[:, 0:2] @ rot.T + shift, HUMANS[:, 2:4] @ rot.T
     planner = _planner(context, policy="sg_dqn", model=str(model), lockstep=True)
-    probe = StateProbe(context=context)
-    executor = executor_with(context, planner, probe)
-    probe.publish_goal(robot[5:7])
-    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
-    answer = probe.next_command()
-    probe.publish_state(robot, humans, 250_000_000)
-    twist = spin_future(executor, answer, what="a command")
+    twist = _one_command(context, planner, robot, humans, 250_000_000)
     bench_robot = odometry_to_robot(_odom_of(ROBOT), ROBOT[5:7], 0.3, 1.0)
     expected = make_policy("sg_dqn", sim, str(model)).predict(bench_robot, pointcloud_to_humans(_cloud_of(HUMANS))[0])
     assert np.linalg.norm(expected) > 0.1
