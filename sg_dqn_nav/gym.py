@@ -192,7 +192,8 @@ class CrowdNavVectorEnv(gymnasium.vector.VectorEnv):
     metadata = {"autoreset_mode": gymnasium.vector.AutoresetMode.NEXT_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int, scenario: str = "simple", frame: str = "world",
-                 action_type: str = "discrete", sim_config: SimConfig | None = None, action_frame: str = "goal") -> None:
+                 action_type: str = "discrete", sim_config: SimConfig | None = None,
+                 action_frame: str = "goal") -> None:
         from gymnasium.vector.utils import batch_space
 
         from crowd_sim_node.env import BatchCrowdSim

@@ -1,7 +1,8 @@
 """SG-DQN networks: graph attention encoder, dueling Q head, and the environment model.
 
-All inputs are in the planning frame of ``ModelConfig.input_frame`` (:func:`crowd_sim_node.frames.to_planning_frame`:
-the goal-aligned robot-centric frame by default, the world frame for 'reference'), batched with padding: robot (B, 9), humans (B, N, 5), mask (B, N) bool (True = a real human).
+All inputs are in the planning frame of ``ModelConfig.input_frame``
+(:func:`crowd_sim_node.frames.to_planning_frame`: the goal-aligned robot-centric frame by default, the world frame
+for 'reference'), batched with padding: robot (B, 9), humans (B, N, 5), mask (B, N) bool (True = a real human).
 N may be 0. Padded humans change nothing: they are masked out of every attention softmax.
 
 Seed stacks: built with ``seeds=S`` (or :func:`stack_seeds` from S trained networks), every module holds S

@@ -89,8 +89,9 @@ def test_the_reference_planner_moves_the_robot_by_world_fixed_actions():
     torch.testing.assert_close(r2[:, 2:4], vel)
     torch.testing.assert_close(r2[:, 4:], robot[:, 4:].expand(10, -1))
     torch.testing.assert_close(h2, pred.expand(10, -1, -1))
-    want = compute_reward(robot[:, None, 0:2].expand(1, 10, 2), robot[:, None, 0:2] + vel[None] * SIM.time_step,
-                          robot[:, None, 5:7].expand(1, 10, 2), robot[:, None, 4], humans[:, None, :, 0:2].expand(1, 10, 5, 2),
+    start = robot[:, None, 0:2].expand(1, 10, 2)
+    want = compute_reward(start, start + vel[None] * SIM.time_step, robot[:, None, 5:7].expand(1, 10, 2),
+                          robot[:, None, 4], humans[:, None, :, 0:2].expand(1, 10, 5, 2),
                           pred[:, None, :, 0:2].expand(1, 10, 5, 2), humans[:, None, :, 4].expand(1, 10, 5), SIM.reward)
     torch.testing.assert_close(reward, want.reward)
 

@@ -7,7 +7,8 @@ rebuild world-frame transitions (s_k, a_k, r_k, s_{k+1}, done_k):
 - robot state s_k = [p_k, v_k, radius, goal, v_pref, theta] with v_k = (p_k - p_{k-1}) / dt (v_0 = 0),
   exact for the holonomic robot;
 - the executed velocity (p_{k+1} - p_k) / dt is snapped to the nearest of the 81 actions in the planning
-  frame of the run's input frame (the goal frame of s_k, or the world for 'reference') (exact for SG-DQN's own bags; an approximation for a continuous policy such as ORCA,
+  frame of the run's input frame (the goal frame of s_k, or the world for 'reference')
+  (exact for SG-DQN's own bags; an approximation for a continuous policy such as ORCA,
   which is harmless for the environment model, whose targets do not depend on the action);
 - radius and v_pref come from the scenario named in the bag's metadata.
 """
