@@ -27,7 +27,8 @@ from .settings import PlannerConfig
 
 
 class RolloutPlanner:
-    """Chooses actions for a batch of goal-frame states with Q^d refinement."""
+    """Chooses actions for a batch of planning-frame states (goal frame, or world for 'reference') with Q^d
+    refinement."""
 
     def __init__(self, q_net: DuelingQNetwork, env_model: EnvironmentModel | None,
                  actions: torch.Tensor, reward: RewardConfig, cfg: PlannerConfig, input_frame: str = "goal") -> None:
@@ -49,7 +50,7 @@ class RolloutPlanner:
         B, N = mask.shape
         top_q, top_a = torch.topk(q, width, dim=1)  # (B, k)
         next_humans = self.env_model(robot, humans, mask)  # (B, N, 5), one prediction per state
-        vel = self.actions[top_a]  # (B, k, 2), goal frame of s
+        vel = self.actions[top_a]  # (B, k, 2), the planning frame of s
         dt = self.cfg.time_step
         goal = robot[:, None, 5:7].expand(B, width, 2)
         start = robot[:, None, 0:2].expand(B, width, 2)  # the origin in the goal frame

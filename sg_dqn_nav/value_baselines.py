@@ -350,8 +350,9 @@ def constant_velocity(humans: torch.Tensor, time_step: float) -> torch.Tensor:
 class OneStepLookahead:
     """argmax_a r(s, a) + gamma_bar * V(s'_a) over every action, batched over states and actions.
 
-    :param value_net: V on goal-frame states (B, 9), (B, N, 5), (B, N) -> (B,).
-    :param predictor: the humans' next states (B, N, 5) in the goal frame of s, or None for constant velocity.
+    :param value_net: V on planning-frame states (B, 9), (B, N, 5), (B, N) -> (B,) (the goal frame, or the world
+        for ``input_frame='reference'``).
+    :param predictor: the humans' next states (B, N, 5) in the planning frame of s, or None for constant velocity.
     :param terminal_mask: zero V(s'_a) after a predicted collision or arrival. Default False: the reference
         code's lookahead adds gamma_bar * V(s') whatever r says (docs/design.md).
     """
