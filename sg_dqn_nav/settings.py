@@ -123,7 +123,7 @@ RENAMED_SETTINGS = {"value_input_frame": "input_frame"}
 
 
 def upgrade_settings(saved: dict) -> dict:
-    """A saved TrainConfig dict (or ``--set`` overrides) with renamed keys under their new names."""
+    """A saved TrainConfig or network-config dict (or ``--set`` overrides) with renamed keys under their new names."""
     return {RENAMED_SETTINGS.get(k, k): v for k, v in saved.items()}
 
 

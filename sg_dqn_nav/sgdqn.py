@@ -18,6 +18,7 @@ from . import __version__
 from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
 from .planner import PlannerConfig, RolloutPlanner
 from .policy import EpisodeFrameTracker, validate_state
+from .settings import upgrade_settings
 
 CHECKPOINT_FORMAT = "sg_dqn_nav/checkpoint-1"
 FRAME = "goal_aligned"
@@ -109,8 +110,7 @@ def read_checkpoint(path: str | Path, expect_scenario: str | None = None) -> tup
     if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
         fmt = data.get("format") if isinstance(data, dict) else type(data).__name__
         raise ValueError(f"{path} is not an sg_dqn_nav checkpoint (format {fmt!r}, expected {CHECKPOINT_FORMAT!r})")
-    model_cfg = data.get("model_config") or {}
-    input_frame = model_cfg.get("input_frame", model_cfg.get("value_input_frame", "goal"))
+    input_frame = upgrade_settings(data.get("model_config") or {}).get("input_frame", "goal")
     if input_frame not in CHECKPOINT_FRAMES or data.get("frame") != CHECKPOINT_FRAMES[input_frame]:
         raise ValueError(f"{path} was trained in frame {data.get('frame')!r} with input frame {input_frame!r}; this "
                          f"code reads the frames {CHECKPOINT_FRAMES}")

@@ -47,7 +47,7 @@ from crowd_sim_node.reward import compute_reward
 from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
 from .names import VALUE_POLICIES
-from .settings import check_input_frame
+from .settings import check_input_frame, upgrade_settings
 from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
 
@@ -107,7 +107,7 @@ class ValueModelConfig:
     @classmethod
     def from_dict(cls, data: dict) -> "ValueModelConfig":
         known = {f.name: f for f in fields(cls)}
-        data = {("input_frame" if k == "value_input_frame" else k): v for k, v in data.items()}  # its old name
+        data = upgrade_settings(data)  # value_input_frame: input_frame's old name
         unknown = set(data) - set(known)
         if unknown:
             raise ValueError(f"unknown value-model settings {sorted(unknown)}")
