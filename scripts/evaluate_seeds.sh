@@ -20,8 +20,8 @@ CASES="${CASES:-1000}"
 mkdir -p "$OUT"
 # One line per evaluation: policy scenario seed model ("-" seed and model for ORCA).
 POLICIES="$POLICIES" python - <<'PY' > "$OUT/.todo"
-import glob, json, os
-from pathlib import Path
+import glob, os
+from sg_dqn_nav.sweep import read_seed_result
 wanted = os.environ["POLICIES"].split()
 files = sorted(glob.glob("results/runs/*/test_metrics.json") + glob.glob("results/runs/*/seed_*/test_metrics.json")
                + glob.glob("results/runs/sweep_*/*/seed_*/test_metrics.json"))
@@ -31,11 +31,7 @@ if "orca" in wanted:
 for f in files:
     if "_shipped" in f:  # not one of the six-seed runs (six_seed_tables.sh leaves it out too)
         continue
-    d = json.loads(Path(f).read_text())
-    if "policy" not in d:  # the first sweep format names policy and seed by its folders
-        group, seed = Path(f).parent.parent.name, Path(f).parent.name
-        d["policy"] = next(p for p in ("sg_dqn", "dueling_dqn", "lm_sarl", "mp_rgl") if group.startswith(p + "_"))
-        d["scenario"], d["seed"] = group[len(d["policy"]) + 1:], int(seed[5:])
+    d = read_seed_result(f)  # (also a first-format sweep file, whose folders name policy and seed)
     if d["policy"] not in wanted:
         continue
     folder = os.path.dirname(f)
@@ -57,10 +53,7 @@ evaluate_one() {
               --json "$out.tmp" $EVALUATE_ARGS)
   [ "$policy" = orca ] || args+=(--model "$model" --seed "$seed")
   sg-dqn-nav evaluate "${args[@]}" >/dev/null || { echo "FAILED: sg-dqn-nav evaluate ${args[*]}" >&2; return 1; }
-  # keep per episode what a paired comparison needs (case, outcome, time), not every step's reward
-  python -c 'import json, sys; d = json.load(open(sys.argv[1]))
-d["episodes"] = [{k: e[k] for k in ("case_id", "outcome", "time")} for e in d["episodes"]]
-json.dump(d, open(sys.argv[2], "w"))' "$out.tmp" "$out"
+  python scripts/brief_result.py "$out.tmp" "$out"
   rm -f "$out.tmp"
   echo "$out"
 }

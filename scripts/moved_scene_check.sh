@@ -23,9 +23,7 @@ for scenario in simple complex; do
       [ "$view" = moved ] && extra=(--moved-scenes 1)
       sg-dqn-nav evaluate --policy "$policy" --scenario "$scenario" --cases "$CASES" --no-progress \
         --json "$out.tmp" "${extra[@]}" >/dev/null
-      python -c 'import json, sys; d = json.load(open(sys.argv[1]))
-d["episodes"] = [{k: e[k] for k in ("case_id", "outcome", "time")} for e in d["episodes"]]
-json.dump(d, open(sys.argv[2], "w"))' "$out.tmp" "$out"
+      python scripts/brief_result.py "$out.tmp" "$out"
       rm -f "$out.tmp"
     done
   done
