@@ -217,8 +217,16 @@ def _cmd_train(args: argparse.Namespace) -> int:
     overrides.update(_parse_overrides(args.set))
     if args.seed is not None and args.seeds is not None:
         raise ValueError("give --seed N (one seed into OUT) or --seeds N [N ...] (OUT/seed_<N>/ each), not both")
+    prefill_for = None
+    if args.from_bags:
+        from crowd_sim_node.config import SimConfig
+
+        from .ros.bag_training import prefill_from_bags
+
+        def prefill_for(cfg):  # the run's config says whether terminal transitions are kept
+            return prefill_from_bags(args.from_bags, SimConfig.for_scenario(args.scenario), cfg.terminal_transitions)
     main_train(args.policy, args.scenario, args.seed, args.out, args.episodes, args.resume, overrides,
-               progress=not args.no_progress, from_bags=args.from_bags, seeds=args.seeds)
+               progress=not args.no_progress, prefill_for=prefill_for, seeds=args.seeds)
     return 0
 
 
@@ -240,7 +248,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from .render import frames_from_bag, frames_from_policy, write
+    from .render import frames_from_policy, write
+    from .ros.figure import frames_from_bag
 
     if (args.bag is None) == (args.policy is None):
         raise ValueError("give either --bag DIR or --policy P (with --scenario and --case)")

@@ -2,7 +2,8 @@
 
 A frame shows the robot and the humans with their radii, their trails, the robot's goal, the time and, at the
 end, the outcome; for SG-DQN the robot's first-layer attention on each human colours it (a colour bar gives
-the scale). Bags hold no attention, so a bag's frames show the crowd only.
+the scale). Bags hold no attention, so a bag's frames show the crowd only; they are read in the ROS wing
+(``sg_dqn_nav.ros.figure.frames_from_bag``), which the core does not import.
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crowd_sim_node.config import SCENARIOS, SimConfig
+from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim, Observation
 
 
@@ -52,27 +53,6 @@ def frames_from_policy(policy_name: str, scenario: str, phase: str, case: int,
     attention.append(attend(obs.robot, obs.humans)[1:] if attend is not None else None)
     return EpisodeFrames(states, goals, attention, res.outcome.name.lower(),
                          f"{policy_name} on {scenario}, {phase} case {case}", cfg.time_step, scenario)
-
-
-def frames_from_bag(folder: str | Path) -> EpisodeFrames:
-    """The recorded robot positions and crowds of one episode bag (one frame per /humans message)."""
-    from .ros.bags import read_bag
-
-    ep = read_bag(folder, trajectory=True)
-    if not ep.humans or len(ep.robot_xy) == 0:
-        raise ValueError(f"{folder}: no /odom and /humans messages to draw")
-    goal = ep.goal if ep.goal is not None else np.array([np.nan, np.nan])
-    T = min(len(ep.humans), len(ep.robot_xy))
-    states = []
-    for t in range(T):
-        robot = np.array([*ep.robot_xy[t], 0.0, 0.0, 0.3, *goal, 1.0, np.pi / 2])
-        states.append(Observation(robot, ep.humans[t]))
-    meta = ep.metadata
-    outcome = meta.get("outcome", "unknown")
-    title = (f"{meta.get('policy', '?')} on {meta.get('scenario', '?')}, {meta.get('phase', '?')} "
-             f"case {meta.get('case_id', '?')}")
-    scenario = meta.get("scenario") if meta.get("scenario") in SCENARIOS else "simple"
-    return EpisodeFrames(states, [None] * T, [None] * T, outcome, title, 0.25, scenario)
 
 
 def draw(frames: EpisodeFrames, t: int) -> np.ndarray:

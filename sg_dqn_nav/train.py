@@ -528,18 +528,17 @@ def policy_train_config(policy: str, scenario: str, seed: int = 7, overrides: di
 
 
 def main_train(policy: str, scenario: str, seed: int | None, out: str, episodes: int | None, resume: bool,
-               overrides: dict | None = None, progress: bool = True, from_bags: str | None = None,
+               overrides: dict | None = None, progress: bool = True, prefill_for=None,
                seeds: list[int] | None = None) -> list[Path]:
-    """``sg-dqn-nav train``: one seed into OUT (``seed``), or several into OUT/seed_<N>/ (``seeds``)."""
+    """``sg-dqn-nav train``: one seed into OUT (``seed``), or several into OUT/seed_<N>/ (``seeds``).
+
+    :param prefill_for: optional callable(TrainConfig) -> the ``prefill`` of :func:`train_seeds` (the CLI's
+        ``--from-bags`` passes the bag prefill of ``sg_dqn_nav.ros.bag_training``, which the core does not import)."""
     group = seeds is not None
     seed_list = list(seeds) if group else [7 if seed is None else seed]
     cfg = policy_train_config(policy, scenario, seed_list[0], overrides, episodes)
     outs = [Path(out) / f"seed_{s}" for s in seed_list] if group else [Path(out)]
-    prefill = None
-    if from_bags:
-        from .ros.bag_training import prefill_from_bags
-
-        prefill = prefill_from_bags(from_bags, SimConfig.for_scenario(scenario), cfg.terminal_transitions)
+    prefill = None if prefill_for is None else prefill_for(cfg)
     bests = train_seeds(cfg, seed_list, outs, resume=resume, progress=progress, prefill=prefill)
     for s, best in zip(seed_list, bests):
         info = read_checkpoint(best)[0].get("train_info", {})

@@ -1,10 +1,16 @@
-"""Trajectory figure of recorded episodes (matplotlib, Agg backend: no display needed)."""
+"""Drawing recorded episodes: the trajectory figure (matplotlib, Agg backend: no display needed) and a bag's
+frames for ``sg_dqn_nav.render`` (``render --bag``)."""
 from __future__ import annotations
 
 import math
 from pathlib import Path
 
 import numpy as np
+
+from crowd_sim_node.config import SCENARIOS
+from crowd_sim_node.env import Observation
+
+from ..render import EpisodeFrames
 
 
 def trajectory_figure(episodes, path: str | Path, max_panels: int = 6, every: int = 8) -> Path:
@@ -63,3 +69,24 @@ def trajectory_figure(episodes, path: str | Path, max_panels: int = 6, every: in
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def frames_from_bag(folder: str | Path) -> EpisodeFrames:
+    """The recorded robot positions and crowds of one episode bag (one frame per /humans message)."""
+    from .bags import read_bag
+
+    ep = read_bag(folder, trajectory=True)
+    if not ep.humans or len(ep.robot_xy) == 0:
+        raise ValueError(f"{folder}: no /odom and /humans messages to draw")
+    goal = ep.goal if ep.goal is not None else np.array([np.nan, np.nan])
+    T = min(len(ep.humans), len(ep.robot_xy))
+    states = []
+    for t in range(T):
+        robot = np.array([*ep.robot_xy[t], 0.0, 0.0, 0.3, *goal, 1.0, np.pi / 2])
+        states.append(Observation(robot, ep.humans[t]))
+    meta = ep.metadata
+    outcome = meta.get("outcome", "unknown")
+    title = (f"{meta.get('policy', '?')} on {meta.get('scenario', '?')}, {meta.get('phase', '?')} "
+             f"case {meta.get('case_id', '?')}")
+    scenario = meta.get("scenario") if meta.get("scenario") in SCENARIOS else "simple"
+    return EpisodeFrames(states, [None] * T, [None] * T, outcome, title, 0.25, scenario)
