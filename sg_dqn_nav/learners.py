@@ -29,7 +29,7 @@ from crowd_sim_node.frames import N_ACTIONS, action_table
 
 from .names import LEARNED_POLICIES
 from .model import DuelingQNetwork, EnvironmentModel, ModelConfig, stack_seeds, unstack_seed
-from .planner import PlannerConfig, RolloutPlanner
+from .planner import PlannerConfig, RolloutPlanner, planner_terminal_mask
 
 
 
@@ -165,13 +165,17 @@ class QLearner:
     name = "q_learner"
     uses_env_model = True
     target_width = N_ACTIONS
-    """The replay memory caches Q_target(s', .) (one value per action)."""
+    """The replay memory caches Q_target(s', .) (one value per action); 0 (a batch-centred Q, whose values depend on
+    the other states of the batch): nothing cached, the targets are computed per minibatch."""
 
     def __init__(self, train_cfg, sim_cfg: SimConfig, seeds: list[int], planning_depth: int) -> None:
         self.cfg, self.sim_cfg = train_cfg, sim_cfg
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
-        self.model_cfg = ModelConfig(attention_hidden=train_cfg.attention_hidden, input_frame=train_cfg.input_frame)
+        self.model_cfg = ModelConfig.for_training(train_cfg)
+        batch_centred = self.model_cfg.dueling_mean == "batch"
+        if batch_centred:
+            self.target_width = 0
         self.input_frame = train_cfg.input_frame
         self.step_discount = train_cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
         q, target, env = [], [], []
@@ -196,7 +200,8 @@ class QLearner:
             _SeedsFlattened(self.env_model, S) if planning_depth > 0 else None,
             self.planning_actions, sim_cfg.reward,
             PlannerConfig(depth=planning_depth, width=train_cfg.planning_width, discount=self.step_discount,
-                          time_step=sim_cfg.time_step), self.input_frame)
+                          time_step=sim_cfg.time_step, terminal_mask=planner_terminal_mask(self.model_cfg)),
+            self.input_frame)
 
     # ---------------------------------------------------------------------------------- acting
     def eval_mode(self, evaluating: bool) -> None:
@@ -216,6 +221,9 @@ class QLearner:
     # -------------------------------------------------------------------------------- learning
     def update(self, batch: dict[str, torch.Tensor], active: torch.Tensor) -> torch.Tensor:
         """One minibatch step for the active seeds; returns the losses (S, 2): TD, model (NaN if none)."""
+        if self.target_width == 0:
+            batch = {**batch, "next_target_q": self.target_values(batch["next_robot"], batch["next_humans"],
+                                                                  batch["next_mask"])}
         q_l = td_loss(self.q_net, batch, self.step_discount, self.cfg.double_dqn)
         total = q_l
         if self.uses_env_model:

@@ -23,7 +23,26 @@ from torch.nn import functional as F
 from crowd_sim_node.env import HUMAN_DIM, ROBOT_DIM
 from crowd_sim_node.frames import N_ACTIONS, translated_no_rotation
 
+from .settings import Q_NETWORK_FORMS
+
 _NEG = -1e9
+
+# The form switches (sg_dqn_nav.settings.Q_NETWORK_FORMS, the first choice the default):
+# - activation, of every MLP of the graph encoders, the attention FCN and the environment model head:
+#   'reference_leaky' is the reference code's helper ``mlp``, LeakyReLU with a *negative* slope, -0.2
+#   (x < 0 -> -0.2 x >= 0); the dueling head uses ReLU in both.
+# - attention_form: 'paper' (query/key projections, LeakyReLU(0.2) logits, h' = ReLU(sum alpha h)) or 'reference'
+#   (the code's GraphAttentionLayer: an MLP 2E -> 64 -> 1 on [h_i || h_j], the activation after both layers,
+#   h' = sum alpha h with no weight and no nonlinearity).
+# - dueling_mean: the advantage mean subtracted per sample over the actions ('sample'), or over the whole batch and
+#   all actions ('batch', the reference's ``DuelingDQN``: Q is then defined up to one constant per forward call,
+#   which no comparison within a state sees).
+# - env_model_output: the head predicts the change of each human's state ('residual', next = current + head) or
+#   the next state itself ('absolute', the reference's ``StatePredictor``).
+ACTIVATIONS = {"relu": nn.ReLU, "reference_leaky": functools.partial(nn.LeakyReLU, negative_slope=-0.2)}
+assert tuple(ACTIVATIONS) == Q_NETWORK_FORMS["activation"]
+REFERENCE_ATTENTION_HIDDEN = 64
+"""The reference attention MLP's hidden size (``graph_model.GraphAttentionLayer``: [64, 1])."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +74,25 @@ class ModelConfig:
     input_frame: str = "goal"
     """``TrainConfig.input_frame``: 'goal' (inputs in the goal-aligned frame) or 'reference' (world-frame inputs; the
     Q network applies the reference code's ``trans_no_rotation``, the environment model takes them raw)."""
+    activation: str = "relu"
+    """'relu' (paper) or 'reference_leaky' (the code's LeakyReLU(-0.2)); see the form switches above."""
+    attention_form: str = "paper"
+    """'paper' or 'reference' (which ignores ``query_key`` and ``attention_hidden``)."""
+    dueling_mean: str = "sample"
+    """'sample' or 'batch'."""
+    env_model_output: str = "residual"
+    """'residual' or 'absolute'."""
+
+    def __post_init__(self) -> None:
+        for name, allowed in Q_NETWORK_FORMS.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+
+    @classmethod
+    def for_training(cls, train_cfg) -> "ModelConfig":
+        """The networks a :class:`sg_dqn_nav.settings.TrainConfig` trains (its input frame and form switches)."""
+        return cls(attention_hidden=train_cfg.attention_hidden, input_frame=train_cfg.input_frame,
+                   **{name: getattr(train_cfg, name) for name in Q_NETWORK_FORMS})
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,12 +143,14 @@ class Linear(nn.Linear):
         return seed_linear(x, self.weight, self.bias)
 
 
-def _mlp(sizes: list[int], last_relu: bool, seeds: int | None = None) -> nn.Sequential:
+def _mlp(sizes: list[int], last_relu: bool, seeds: int | None = None, activation: str = "relu") -> nn.Sequential:
+    """Linear layers of ``sizes`` with the :data:`ACTIVATIONS` entry ``activation`` between them (and after the
+    last if ``last_relu``)."""
     layers: list[nn.Module] = []
     for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
         layers.append(Linear(a, b, seeds=seeds))
         if i < len(sizes) - 2 or last_relu:
-            layers.append(nn.ReLU())
+            layers.append(ACTIVATIONS[activation]())
     return nn.Sequential(*layers)
 
 
@@ -147,11 +187,40 @@ class GraphAttentionLayer(nn.Module):
             k = self.att_k(self.key(h))
             pair = F.relu(q[..., :, None, :] + k[..., None, :, :])  # (B, M, M, H)
             logits = F.leaky_relu(self.att_out(pair).squeeze(-1), 0.2)
-        logits = logits.masked_fill(~adjacency, _NEG)
-        # Softmax over neighbours written out: torch.softmax over a last dim of 6-11 is 3-4x slower on CPU.
-        e = torch.exp(logits - logits.amax(dim=-1, keepdim=True))
-        alpha = e / e.sum(dim=-1, keepdim=True)
+        alpha = _masked_softmax(logits, adjacency)
         return F.relu(alpha @ h), alpha
+
+
+def _masked_softmax(logits: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
+    """Softmax of (..., M, M) logits over the neighbours j that ``adjacency`` allows (row i = node i's)."""
+    logits = logits.masked_fill(~adjacency, _NEG)
+    # Softmax over neighbours written out: torch.softmax over a last dim of 6-11 is 3-4x slower on CPU.
+    e = torch.exp(logits - logits.amax(dim=-1, keepdim=True))
+    return e / e.sum(dim=-1, keepdim=True)
+
+
+class ReferenceGraphAttentionLayer(nn.Module):
+    """The reference code's attention layer (``ModelConfig.attention_form = 'reference'``): e_ij = MLP([h_i || h_j])
+    (2E -> 64 -> 1, the activation after both layers), alpha = softmax_j over the neighbourhood, h' = sum_j alpha_ij
+    h_j (no query/key projections, no weight matrix, no nonlinearity)."""
+
+    def __init__(self, embed: int, activation: str, seeds: int | None = None) -> None:
+        super().__init__()
+        hidden = REFERENCE_ATTENTION_HIDDEN
+        # The first layer on [h_i || h_j] split into its h_i and h_j halves: the (M x M) pair tensor is formed by
+        # broadcasting, the same function as the concatenation.
+        self.att_i = Linear(embed, hidden, seeds=seeds)
+        self.att_j = Linear(embed, hidden, bias=False, seeds=seeds)
+        self.att_out = Linear(hidden, 1, seeds=seeds)
+        self.activation = ACTIVATIONS[activation]()
+
+    def forward(self, h: torch.Tensor, adjacency: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """As :meth:`GraphAttentionLayer.forward`."""
+        act = self.activation
+        pair = act(self.att_i(h)[..., :, None, :] + self.att_j(h)[..., None, :, :])  # (B, M, M, 64)
+        logits = act(self.att_out(pair)).squeeze(-1)
+        alpha = _masked_softmax(logits, adjacency)
+        return alpha @ h, alpha
 
 
 @functools.lru_cache(maxsize=64)
@@ -181,11 +250,15 @@ class GraphEncoder(nn.Module):
     def __init__(self, cfg: ModelConfig, seeds: int | None = None) -> None:
         super().__init__()
         self.use_heading = cfg.use_heading
-        self.robot_encoder = _mlp([ROBOT_DIM, cfg.robot_hidden, cfg.embed], last_relu=True, seeds=seeds)
-        self.human_encoder = _mlp([HUMAN_DIM, cfg.human_hidden, cfg.embed], last_relu=True, seeds=seeds)
-        self.layers = nn.ModuleList(
-            GraphAttentionLayer(cfg.embed, cfg.query_key, cfg.attention_hidden, seeds) for _ in range(cfg.gat_layers)
-        )
+        act = cfg.activation
+        self.robot_encoder = _mlp([ROBOT_DIM, cfg.robot_hidden, cfg.embed], last_relu=True, seeds=seeds, activation=act)
+        self.human_encoder = _mlp([HUMAN_DIM, cfg.human_hidden, cfg.embed], last_relu=True, seeds=seeds, activation=act)
+        if cfg.attention_form == "reference":
+            self.layers = nn.ModuleList(ReferenceGraphAttentionLayer(cfg.embed, act, seeds)
+                                        for _ in range(cfg.gat_layers))
+        else:
+            self.layers = nn.ModuleList(GraphAttentionLayer(cfg.embed, cfg.query_key, cfg.attention_hidden, seeds)
+                                        for _ in range(cfg.gat_layers))
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor
                 ) -> tuple[torch.Tensor, list[torch.Tensor]]:
@@ -203,7 +276,7 @@ class GraphEncoder(nn.Module):
 
 
 class DuelingQNetwork(nn.Module):
-    """Q(s, .) for the 81 actions: graph encoder, robot row, dueling head (per-sample mean-centred)."""
+    """Q(s, .) for the 81 actions: graph encoder, robot row, dueling head (mean-centred per ``cfg.dueling_mean``)."""
 
     def __init__(self, cfg: ModelConfig | None = None, seeds: int | None = None) -> None:
         super().__init__()
@@ -224,7 +297,12 @@ class DuelingQNetwork(nn.Module):
         H, attentions = self.encoder(robot, humans, mask)
         z = self.trunk(H[..., 0, :])
         adv = self.advantage(z)
-        q = self.value(z) + adv - adv.mean(dim=-1, keepdim=True)
+        if self.cfg.dueling_mean == "batch":
+            # The reference's mean over the whole batch and all actions (per seed of a stack): one constant per call.
+            centre = adv.mean(dim=tuple(range(1 if self.seeds is not None else 0, adv.dim())), keepdim=True)
+        else:
+            centre = adv.mean(dim=-1, keepdim=True)
+        q = self.value(z) + adv - centre
         return (q, attentions) if return_attention else q
 
 
@@ -232,9 +310,10 @@ class EnvironmentModel(nn.Module):
     """Predicts every human's next observable state (px, py, vx, vy, radius) from the current state.
 
     Its own graph encoder (no weights shared with the Q network) and a per-human head
-    embed -> 64 -> 5. Inputs and outputs are in the goal-aligned frame of the *current* step; the
-    head predicts the change of each human's state (next = current + head), which is the same
-    function class as predicting the next state directly but starts from the constant-state guess.
+    embed -> 64 -> 5. Inputs and outputs are in the planning frame of the *current* step; by default the
+    head predicts the change of each human's state (next = current + head: it starts from the constant-state
+    guess); ``env_model_output = 'absolute'`` (the reference's form) predicts the next state itself, which the head
+    must rebuild from the graph features.
     The robot is invisible to the humans, so the prediction does not depend on the robot's action.
     """
 
@@ -243,12 +322,14 @@ class EnvironmentModel(nn.Module):
         self.cfg = cfg = cfg or ModelConfig()
         self.seeds = seeds
         self.encoder = GraphEncoder(cfg, seeds)
-        self.head = _mlp([cfg.embed, cfg.predictor_hidden, HUMAN_DIM], last_relu=False, seeds=seeds)
+        self.head = _mlp([cfg.embed, cfg.predictor_hidden, HUMAN_DIM], last_relu=False, seeds=seeds,
+                         activation=cfg.activation)
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
         """:return: (B, N, 5) predicted next human states, goal frame of the current step."""
         H, _ = self.encoder(robot, humans, mask)
-        return humans + self.head(H[..., 1:, :])
+        out = self.head(H[..., 1:, :])
+        return out if self.cfg.env_model_output == "absolute" else humans + out
 
 
 def stack_seeds(networks: list[nn.Module]) -> nn.Module:

@@ -22,8 +22,15 @@ from crowd_sim_node.config import RewardConfig
 from crowd_sim_node.frames import to_planning_frame
 from crowd_sim_node.reward import compute_reward
 
-from .model import DuelingQNetwork, EnvironmentModel
+from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
 from .settings import PlannerConfig
+
+
+def planner_terminal_mask(model_cfg: ModelConfig, wanted: bool = PlannerConfig.terminal_mask) -> bool:
+    """Whether the planner may use its terminal mask with these Q networks: not with a batch-centred Q
+    (``dueling_mean = 'batch'``), whose values carry a constant per forward call that a zeroed bootstrap would
+    compare against (the reference's planner, the one that Q form comes from, has no mask)."""
+    return wanted and model_cfg.dueling_mean == "sample"
 
 
 class RolloutPlanner:

@@ -11,7 +11,19 @@ from dataclasses import dataclass
 
 from crowd_sim_node.frames import INPUT_FRAMES
 
-from .names import LEARNED_POLICIES
+from .names import LEARNED_POLICIES, VALUE_POLICIES
+
+#: The Q networks' form switches (``sg_dqn_nav.model.ModelConfig``; SG-DQN and the dueling DQN), each with its
+#: choices, the first the default: the paper's form, then the reference code's (issue 38, step 3).
+Q_NETWORK_FORMS = {
+    "activation": ("relu", "reference_leaky"),
+    "attention_form": ("paper", "reference"),
+    "dueling_mean": ("sample", "batch"),
+    "env_model_output": ("residual", "absolute"),
+}
+#: ``TrainConfig.replay_sampling``: 'uniform' (every minibatch drawn with replacement) or 'shuffled' (the reference's
+#: DataLoader: each episode's minibatches are consecutive slices of a fresh permutation of the memory).
+REPLAY_SAMPLINGS = ("uniform", "shuffled")
 
 
 @dataclass(frozen=True)
@@ -100,11 +112,29 @@ class TrainConfig:
     """What the networks see and how the actions are laid out (``crowd_sim_node.frames``): 'goal' (the goal-aligned
     frame, actions relative to the goal), 'reference' (each network's input as in the reference code, actions fixed
     in the episode frame) or, for mp_rgl only, 'translated' (the earlier diagnostic). Saved in the checkpoint."""
+    activation: str = "relu"
+    """Q networks' MLP activation: 'relu' (paper) or 'reference_leaky' (the code's LeakyReLU(-0.2)); ModelConfig."""
+    attention_form: str = "paper"
+    """'paper' (query/key projections) or 'reference' (the code's MLP on [h_i || h_j], no nonlinearity after the
+    aggregation); ModelConfig."""
+    dueling_mean: str = "sample"
+    """'sample' (advantage mean over the actions) or 'batch' (the code's mean over the batch and the actions; the
+    TD targets are then computed per minibatch, not cached, and the planner has no terminal mask); ModelConfig."""
+    env_model_output: str = "residual"
+    """'residual' (next = current + head) or 'absolute' (the code's direct prediction); ModelConfig."""
+    replay_sampling: str = "uniform"
+    """One of :data:`REPLAY_SAMPLINGS`."""
 
     def __post_init__(self) -> None:
         if self.policy not in LEARNED_POLICIES:
             raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
         check_input_frame(self.policy, self.input_frame)
+        for name, choices in (*Q_NETWORK_FORMS.items(), ("replay_sampling", REPLAY_SAMPLINGS)):
+            if getattr(self, name) not in choices:
+                raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
+        changed = [name for name, choices in Q_NETWORK_FORMS.items() if getattr(self, name) != choices[0]]
+        if changed and self.policy in VALUE_POLICIES:
+            raise ValueError(f"{', '.join(changed)} shape the Q networks (sg_dqn, dueling_dqn), not {self.policy}")
         for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
                      "parallel_envs", "threads", "replay_capacity"):
             if getattr(self, name) < 1:
@@ -116,7 +146,8 @@ class TrainConfig:
 
 #: Settings added after runs had saved their configs, each with the value that reproduces those runs: a saved
 #: config without the key was trained with that value (a resume or an archived sweep seed reads it so).
-ADDED_SETTINGS = {"input_frame": "goal"}
+ADDED_SETTINGS = {"input_frame": "goal", **{name: choices[0] for name, choices in Q_NETWORK_FORMS.items()},
+                  "replay_sampling": "uniform"}
 
 #: Settings renamed since runs saved their configs: old name -> new name (the value is kept).
 RENAMED_SETTINGS = {"value_input_frame": "input_frame"}

@@ -16,7 +16,7 @@ from crowd_sim_node.frames import (N_ACTIONS, N_HEADINGS, N_SPEEDS, action_table
 
 from . import __version__
 from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
-from .planner import PlannerConfig, RolloutPlanner
+from .planner import PlannerConfig, RolloutPlanner, planner_terminal_mask
 from .policy import EpisodeFrameTracker, validate_state
 from .settings import upgrade_settings
 
@@ -313,7 +313,8 @@ class SGDQNPolicy(TracedDecisionPolicy):
         self._actions_float64 = self.planning_actions.double().numpy()  # the planner's table, for predict()
         self.planner = RolloutPlanner(
             checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.planning_actions, sim.reward,
-            PlannerConfig(depth=depth, width=width, time_step=sim.time_step, terminal_mask=terminal_mask,
+            PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
+                          terminal_mask=planner_terminal_mask(checkpoint.q_net.cfg, terminal_mask),
                           discount=0.9 ** (sim.time_step * sim.robot_v_pref)), self.input_frame)
         self._plan_world = _TracedBuckets(_WorldFramePlan(self.planner))
         self.name = name or ("sg_dqn" if depth > 0 else "dueling_dqn")

@@ -115,8 +115,29 @@ class ReplayMemory:
         for s in range(self.seeds):
             if active[s]:
                 idx[s] = torch.randint(0, self.size[s], (batch_size,), generator=generators[s])
+        return self.gather(idx)
+
+    def gather(self, idx: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The transitions at ``idx`` (S, B) (row s indexes seed s's memory), every field as (S, B, ...) plus
+        ``next_target_q``."""
         rows = torch.arange(self.seeds)[:, None]
         return {f: getattr(self, f)[rows, idx] for f in self.FIELDS + ("next_target_q",)}
+
+    def shuffled_batches(self, batch_size: int, count: int, generators: list[torch.Generator], active: list[bool]):
+        """``count`` minibatches as the reference's shuffled DataLoader gives one episode's updates: per active seed
+        one permutation of its memory, cut into consecutive slices (no transition twice). Yields (batch, which
+        seeds take part): a seed whose memory holds fewer full slices sits the later ones out (the reference's
+        loop ends early then; its last, partial batch is not used)."""
+        orders = [torch.randperm(self.size[s], generator=generators[s]) if active[s] else None
+                  for s in range(self.seeds)]
+        for k in range(count):
+            idx = torch.zeros(self.seeds, batch_size, dtype=torch.long)
+            takes = []
+            for s, order in enumerate(orders):
+                takes.append(order is not None and (k + 1) * batch_size <= len(order))
+                if takes[-1]:
+                    idx[s] = order[k * batch_size:(k + 1) * batch_size]
+            yield self.gather(idx), takes
 
     def invalidate_target_q(self) -> None:
         """The target networks changed: every cached Q_target(s', .) must be recomputed."""
@@ -126,6 +147,8 @@ class ReplayMemory:
     def sync_target_q(self, learner: QLearner, chunk: int = 4096) -> None:
         """Compute Q_target(s', .) for the transitions added (or invalidated) since the last call, all seeds
         in one batched call per chunk (seeds with fewer stale entries are padded; padding is not written)."""
+        if self.next_target_q.shape[-1] == 0:  # a learner that caches nothing (QLearner.target_width)
+            return
         stale = [torch.nonzero(self.target_stale[s, : self.size[s]]).squeeze(1) for s in range(self.seeds)]
         longest = max(len(x) for x in stale)
         rows = torch.arange(self.seeds)[:, None]
@@ -332,13 +355,24 @@ class SeedGroupTrainer:
         losses = torch.full((cfg.updates_per_episode * n, S, 2), math.nan)
         if any(active):
             self.memory.sync_target_q(self.learner)
-            active_t = torch.tensor(active)
             generators = [run.sample_rng for run in self.runs]
-            for u in range(cfg.updates_per_episode * n):
-                losses[u] = self.learner.update(self.memory.sample(cfg.batch_size, generators, active), active_t)
-            losses[:, ~active_t] = math.nan
+            for u, (batch, takes) in enumerate(self._minibatches(n, generators, active)):
+                takes_t = torch.tensor(takes)
+                losses[u] = self.learner.update(batch, takes_t)
+                losses[u, ~takes_t] = math.nan
         self.timings["update_s"] += time.perf_counter() - t0
         return losses, active
+
+    def _minibatches(self, n: int, generators: list[torch.Generator], active: list[bool]):
+        """The round's ``updates_per_episode * n`` minibatches, each with the seeds that take part: uniform draws,
+        or (``replay_sampling = 'shuffled'``) one shuffled pass of the memory per collected episode."""
+        cfg = self.cfg
+        if cfg.replay_sampling == "shuffled":
+            for _ in range(n):
+                yield from self.memory.shuffled_batches(cfg.batch_size, cfg.updates_per_episode, generators, active)
+            return
+        for _ in range(cfg.updates_per_episode * n):
+            yield self.memory.sample(cfg.batch_size, generators, active), active
 
     def log_round(self, n: int, got: _Round, losses: torch.Tensor, active: list[bool]) -> None:
         cfg, P = self.cfg, self.P
@@ -355,8 +389,9 @@ class SeedGroupTrainer:
                     "avg_return": discounted_return_per_step(rewards, step_discount),
                     "discomfort": int(got.discomfort[b]) / max(1, len(rewards)),
                     "epsilon": got.epsilon[j],
-                    "q_loss": float(chunk[:, 0].mean()) if active[s] else math.nan,
-                    "model_loss": float(chunk[:, 1].mean()) if active[s] else math.nan,
+                    # nanmean: a seed may sit some of an episode's updates out (shuffled sampling, a small memory).
+                    "q_loss": float(chunk[:, 0].nanmean()) if active[s] else math.nan,
+                    "model_loss": float(chunk[:, 1].nanmean()) if active[s] else math.nan,
                     "wall_time_s": now,
                 })
         done = self.episodes_done + n
