@@ -32,6 +32,8 @@ from crowd_sim_node.frames import to_planning_frame  # noqa: E402
 from sg_dqn_nav.model import EnvironmentModel, ModelConfig  # noqa: E402
 
 TIME_STEP = 0.25  # s; the simulator's (crowd_sim_node.config.SimConfig.time_step)
+FRAMES = ("goal", "reference")
+OUTPUTS = ("residual", "absolute")
 
 
 def load_world_transitions(path: Path) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -63,6 +65,8 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=100)
     ap.add_argument("--held-out", type=float, default=0.2, help="fraction held out (default 0.2)")
     ap.add_argument("--seed", type=int, default=17)
+    ap.add_argument("--forms", nargs="+", default=[f"{f}:{o}" for f in FRAMES for o in OUTPUTS],
+                    help="FRAME:OUTPUT pairs to train (default all four)")
     ap.add_argument("--json", type=Path, help="also write the rows here")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -72,7 +76,7 @@ def main() -> None:
     print(f"{n} transitions from {args.state}; held out: the first {cut} (contiguous), training: the other {n - cut}")
     rows = []
     data = {}
-    for frame in ("goal", "reference"):
+    for frame in FRAMES:
         r, h = to_planning_frame(robot_w, humans_w, frame)
         _, t = to_planning_frame(robot_w, next_w, frame)  # the next humans in the frame of t
         data[frame] = (r, h, t)
@@ -82,10 +86,12 @@ def main() -> None:
     constant_velocity[..., 0:2] += h[..., 2:4] * TIME_STEP
     for name, guess in (("current state", h), ("constant velocity", constant_velocity)):
         rows.append({"form": name, **features_rmse(guess, t)})
-    for frame in ("goal", "reference"):
+    for frame in FRAMES:
         r, h, t = data[frame]
         mask = torch.ones(h.shape[:2], dtype=torch.bool)
-        for output in ("residual", "absolute"):
+        for output in OUTPUTS:
+            if f"{frame}:{output}" not in args.forms:
+                continue
             torch.manual_seed(args.seed)
             model = EnvironmentModel(ModelConfig(input_frame=frame, env_model_output=output))
             opt = torch.optim.Adam(model.parameters(), lr=5e-4)
