@@ -1,8 +1,9 @@
 """Typed configuration of the crowd simulator and of the reward.
 
 Every field says its unit and where its default comes from. "code" means the SG-DQN reference code
-@29957a2 (see ``docs/design.md``); "paper" means Zhou et al. 2021. Loaded from ``config/sim.yaml``
-or built in code; :func:`SimConfig.for_scenario` gives the two scenarios of the paper.
+@29957a2 (see ``docs/design.md``); "paper" means Zhou et al. 2021. Built in code (:func:`SimConfig.for_scenario`
+gives the two scenarios of the paper) and changed field by field with ``KEY=VALUE`` settings
+(:func:`sim_config_with`: ``--sim`` of the CLI, the ``sim`` parameter of the crowd_sim node).
 """
 from __future__ import annotations
 
@@ -11,6 +12,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+TIME_STEP = 0.25
+"""The control period of the paper and the reference code, s: one simulator step, one planner decision."""
+GAMMA = 0.9
+"""The paper's discount per second at v_pref (per step: ``GAMMA ** (TIME_STEP * v_pref)`` ~ 0.974), training's and the
+Avg. Return metric's (code: hard-coded 0.9 in its trainer)."""
 SCENARIOS = ("simple", "complex")
 PHASES = ("train", "val", "test")
 TIMEOUT_RULES = ("reference", "time_limit")
@@ -74,7 +80,7 @@ class SimConfig:
     """Number of circle-crossing humans."""
     square_humans: int = 0
     """Number of square-crossing humans (complex: 5)."""
-    time_step: float = 0.25
+    time_step: float = TIME_STEP
     """Control period, s."""
     time_limit: float = 30.0
     """Nominal episode length, s; when the episode times out is ``timeout_rule``'s business. The
@@ -159,6 +165,10 @@ class SimConfig:
             # The 1e-9 absorbs float error in the division (the code accumulates global_time instead).
             return int(math.ceil((self.time_limit - 1.0) / self.time_step - 1e-9)) + 1
         return int(math.ceil(self.time_limit / self.time_step - 1e-9))
+
+    def step_discount(self, gamma: float = GAMMA) -> float:
+        """The discount of one step, ``gamma ** (time_step * robot_v_pref)`` (0.9 ** 0.25 ~ 0.974 by default)."""
+        return gamma ** (self.time_step * self.robot_v_pref)
 
     @staticmethod
     def for_scenario(scenario: str, **overrides: Any) -> "SimConfig":

@@ -15,6 +15,7 @@ from typing import Iterable
 
 import numpy as np
 
+from .config import GAMMA
 from .env import Outcome
 
 
@@ -55,7 +56,7 @@ def outcome_name(code: int) -> str:
 
 
 def compute_metrics(episodes: list[EpisodeRecord], time_limit: float, time_step: float,
-                    gamma: float = 0.9, v_pref: float = 1.0) -> dict:
+                    gamma: float = GAMMA, v_pref: float = 1.0) -> dict:
     """The paper's row from a list of episodes (keys: success, collision, timeout, nav_time,
     disc_rate, avg_return, run_time_ms, cases)."""
     k = len(episodes)

@@ -177,7 +177,7 @@ class QLearner:
         if batch_centred:
             self.target_width = 0
         self.input_frame = train_cfg.input_frame
-        self.step_discount = train_cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
+        self.step_discount = sim_cfg.step_discount(train_cfg.gamma)
         q, target, env = [], [], []
         for seed in seeds:
             # Per seed, in this order: exactly the initialisation a one-seed run of that seed gets.

@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pyrvo
 
-from crowd_sim_node.config import OrcaConfig
+from crowd_sim_node.config import TIME_STEP, OrcaConfig
 from crowd_sim_node.orca import preferred_velocity
 
 from .policy import EpisodeFrameTracker, validate_state
@@ -18,7 +18,7 @@ from .policy import EpisodeFrameTracker, validate_state
 class OrcaPolicy:
     name = "orca"
 
-    def __init__(self, time_step: float = 0.25, safety_space: float = 0.2,
+    def __init__(self, time_step: float = TIME_STEP, safety_space: float = 0.2,
                  orca: OrcaConfig | None = None) -> None:
         self.cfg = orca or OrcaConfig()
         self.time_step = time_step

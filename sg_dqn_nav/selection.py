@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from crowd_sim_node.config import GAMMA
 from crowd_sim_node.frames import planning_frame_to_world, to_planning_frame
 from crowd_sim_node.metrics import compute_metrics
 
@@ -89,7 +90,7 @@ def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = No
     records = []
     for start in range(0, val_cases, batch):
         records += run_batched_episodes(policy, sim, "val", list(range(start, min(val_cases, start + batch))))
-    metrics = compute_metrics(records, sim.time_limit, sim.time_step, 0.9, sim.robot_v_pref)
+    metrics = compute_metrics(records, sim.time_limit, sim.time_step, GAMMA, sim.robot_v_pref)
     metrics["run_time_ms"] = float("nan")  # batched episodes: no per-decision time
     return metrics
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from crowd_sim_node.config import GAMMA, TIME_STEP
 from crowd_sim_node.frames import INPUT_FRAMES
 
 from .names import LEARNED_POLICIES, VALUE_POLICIES
@@ -32,9 +33,9 @@ class PlannerConfig:
     """Planning depth d (paper: 1); 0 = greedy Q (dueling DQN)."""
     width: int = 10
     """Planning width k (paper: 10)."""
-    discount: float = 0.9 ** 0.25
+    discount: float = GAMMA ** TIME_STEP
     """Per-step discount gamma^(dt * v_pref) = 0.9^0.25 ~ 0.974."""
-    time_step: float = 0.25
+    time_step: float = TIME_STEP
     """s."""
     terminal_mask: bool = True
     """Do not bootstrap past a predicted collision or arrival (consistent with training on terminal transitions;
@@ -84,7 +85,7 @@ class TrainConfig:
     """Linear decay length (code: 4000; paper text: 5000)."""
     learning_rate: float = 5e-4
     """Adam, for Q and for the environment model (paper: 0.0005)."""
-    gamma: float = 0.9
+    gamma: float = GAMMA
     """Discount per second at v_pref (per step: gamma^(dt * v_pref) ~ 0.974)."""
     double_dqn: bool = True
     """a' from the online net, value from the target net (code; paper Eq. 11 writes a plain max)."""

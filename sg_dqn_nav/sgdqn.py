@@ -315,7 +315,7 @@ class SGDQNPolicy(TracedDecisionPolicy):
             checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.planning_actions, sim.reward,
             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
                           terminal_mask=planner_terminal_mask(checkpoint.q_net.cfg, terminal_mask),
-                          discount=0.9 ** (sim.time_step * sim.robot_v_pref)), self.input_frame)
+                          discount=sim.step_discount()), self.input_frame)
         self._plan_world = _TracedBuckets(_WorldFramePlan(self.planner))
         self.name = name or ("sg_dqn" if depth > 0 else "dueling_dqn")
         self.last_action: int | None = None

@@ -479,7 +479,7 @@ def make_lookahead(value_net: nn.Module, predictor: nn.Module | None, sim: SimCo
     """The lookahead the baseline decides with (training, validation, evaluation alike)."""
     actions = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
     return OneStepLookahead(value_net, predictor, actions, sim.reward,
-                            discount=0.9 ** (sim.time_step * sim.robot_v_pref), time_step=sim.time_step,
+                            discount=sim.step_discount(), time_step=sim.time_step,
                             terminal_mask=terminal_mask,
                             local_map_cfg=(cfg.cell_num, cfg.cell_size) if cfg.policy == "lm_sarl" else None,
                             input_frame=cfg.input_frame)
@@ -548,7 +548,7 @@ class ValueLearner:
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
         self.model_cfg = ValueModelConfig(policy=self.name, input_frame=train_cfg.input_frame)
-        self.step_discount = train_cfg.gamma ** (sim_cfg.time_step * sim_cfg.robot_v_pref)
+        self.step_discount = sim_cfg.step_discount(train_cfg.gamma)
         self.uses_predictor = self.name == "mp_rgl"
         values, predictors = [], []
         for seed in seeds:

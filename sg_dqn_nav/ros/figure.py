@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crowd_sim_node.config import SCENARIOS
+from crowd_sim_node.config import SCENARIOS, TIME_STEP
 from crowd_sim_node.env import Observation
 
 from ..render import EpisodeFrames
@@ -89,4 +89,4 @@ def frames_from_bag(folder: str | Path) -> EpisodeFrames:
     title = (f"{meta.get('policy', '?')} on {meta.get('scenario', '?')}, {meta.get('phase', '?')} "
              f"case {meta.get('case_id', '?')}")
     scenario = meta.get("scenario") if meta.get("scenario") in SCENARIOS else "simple"
-    return EpisodeFrames(states, [None] * T, [None] * T, outcome, title, 0.25, scenario)
+    return EpisodeFrames(states, [None] * T, [None] * T, outcome, title, TIME_STEP, scenario)

@@ -55,7 +55,7 @@ from geometry_msgs.msg import Twist
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from crowd_sim_node.config import SCENARIOS, SimConfig
+from crowd_sim_node.config import SCENARIOS, TIME_STEP, SimConfig
 from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans, pose_stamped_to_goal,
                           status_to_diagnostic_array, time_to_ns, velocity_to_twist)
 from msg_adapters import topics as T
@@ -69,7 +69,7 @@ from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
 POLICY_CHOICES = POLICY_NAMES
-CONTROL_PERIOD_S = 0.25
+CONTROL_PERIOD_S = TIME_STEP
 """The RL time step, s (ROS time)."""
 MAX_WARM_HUMANS = 50
 """Crowd sizes 0..this are answered by prebuilt decisions from the first state on (larger ones run eagerly)."""
