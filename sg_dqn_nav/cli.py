@@ -7,6 +7,8 @@ import os
 import sys
 from pathlib import Path
 
+from crowd_sim_node.config import SCENARIOS
+
 from .names import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
 from .schema import add_flags
 from .settings import PlannerConfig, TrainConfig
@@ -374,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sg_dqn (planning d=1, k=10), dueling_dqn (trained at d=0), lm_sarl, mp_rgl (value networks "
                         "with a one-step lookahead) or orca; `--policy sg_dqn --planning-depth 0` is the "
                         "'SG-DQN evaluated at d=0' ablation")
-    p.add_argument("--scenario", choices=("simple", "complex"), default="simple",
+    p.add_argument("--scenario", choices=SCENARIOS, default="simple",
                    help="simple = 5 circle-crossing humans; complex = 5 circle + 5 square-crossing")
     p.add_argument("--cases", type=_positive_int, default=1000, help="number of cases to run (default 1000)")
     p.add_argument("--first-case", type=_non_negative_int, default=0, help="first case id (default 0)")
@@ -404,7 +406,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_evaluate)
 
     p = sub.add_parser("table", help="evaluate several policies on the same test cases and print the paper's table")
-    p.add_argument("--scenario", choices=("simple", "complex"), default=None, help="default simple")
+    p.add_argument("--scenario", choices=SCENARIOS, default=None, help="default simple")
     p.add_argument("--policies", default=None,
                    help=f"comma-separated policy names (default: {','.join(TABLE_POLICIES)}, those with a "
                         "shipped model)")
@@ -436,7 +438,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="sg_dqn (planner + jointly trained environment model), dueling_dqn (trained at "
                         "planning depth 0), lm_sarl or mp_rgl (value network + one-step lookahead, MP-RGL with its "
                         "motion predictor); default sg_dqn")
-    p.add_argument("--scenario", choices=("simple", "complex"), default="simple", help="training scenario")
+    p.add_argument("--scenario", choices=SCENARIOS, default="simple", help="training scenario")
     p.add_argument("--seed", type=_non_negative_int, default=None,
                    help="one network/replay/exploration seed, results in OUT (default 7)")
     p.add_argument("--seeds", type=_non_negative_int, nargs="+", default=None, metavar="N",
@@ -459,7 +461,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("sweep", help="train and test a grid of policies x scenarios x seeds on a Dask cluster")
     p.add_argument("--policies", nargs="+", default=["sg_dqn"], choices=LEARNED_POLICIES)
-    p.add_argument("--scenarios", nargs="+", default=["simple", "complex"], choices=("simple", "complex"))
+    p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     p.add_argument("--seeds", nargs="+", type=_non_negative_int, default=[7, 17, 27, 37, 47, 57],
                    help="seeds of every group, trained together in one process (default: the paper's six)")
     p.add_argument("--seeds-per-group", type=_positive_int, default=None, metavar="K",
@@ -492,7 +494,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("render", help="draw one episode as a GIF (or one step as a PNG), from a bag or a policy")
     p.add_argument("--bag", type=Path, default=None, help="an episode bag folder (recorded by the recorder)")
     p.add_argument("--policy", default=None, choices=POLICY_NAMES, help="simulate this policy instead")
-    p.add_argument("--scenario", choices=("simple", "complex"), default="simple")
+    p.add_argument("--scenario", choices=SCENARIOS, default="simple")
     p.add_argument("--phase", choices=("test", "val", "train"), default="test")
     p.add_argument("--case", type=_non_negative_int, default=0, help="case id (default 0)")
     p.add_argument("--model", default=None, help="checkpoint for learned policies (default: shipped model)")
@@ -504,7 +506,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("figures", help="regenerate the paper-style figures (Fig. 5 trajectories, Fig. 6 attention, "
                                        "Fig. 4 training curves from --runs)")
     p.add_argument("--out", type=Path, default=Path("docs/figures"), help="folder (default docs/figures)")
-    p.add_argument("--scenario", choices=("simple", "complex"), default="complex")
+    p.add_argument("--scenario", choices=SCENARIOS, default="complex")
     p.add_argument("--case", type=_non_negative_int, default=3, help="the test case of Fig. 5 and 6 (default 3)")
     p.add_argument("--attention-step", type=_non_negative_int, default=20,
                    help="the decision (step) of Fig. 6 (default 20, i.e. t = 5 s)")

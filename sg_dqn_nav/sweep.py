@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from crowd_sim_node.config import SCENARIOS
+
 from .names import LEARNED_POLICIES, TABLE_POLICIES
 from .settings import config_differences, with_added_settings
 
@@ -456,7 +458,7 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
             f"0..{n - 1} ({seeds} case seeds) in {', '.join(names)}" for (n, seeds), names in sorted(counts.items())))
     # Rows in the paper's order, whatever order the sources came in.
     policies.sort(key=lambda p: TABLE_POLICIES.index(p) if p in TABLE_POLICIES else len(TABLE_POLICIES))
-    scenarios.sort(key=lambda s: ("simple", "complex").index(s) if s in ("simple", "complex") else 2)  # I, II
+    scenarios.sort(key=lambda s: SCENARIOS.index(s) if s in SCENARIOS else len(SCENARIOS))  # Table I, then II
     count, case_seeds = next(iter(counts))
     return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count, "case_seeds": case_seeds},
             "runs": runs}

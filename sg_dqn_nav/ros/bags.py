@@ -16,12 +16,14 @@ from pathlib import Path
 import numpy as np
 
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
+from msg_adapters import topics
 
-STEP_TOPIC = "/crowd_sim/step"
-EPISODE_TOPIC = "/crowd_sim/episode"
-ODOM_TOPIC = "/odom"
-HUMANS_TOPIC = "/humans"
-GOAL_TOPIC = "/goal_pose"
+# The topics a bag's episode is read from, as recorded in the root namespace (msg_adapters.topics holds the names).
+STEP_TOPIC = "/" + topics.STEP
+EPISODE_TOPIC = "/" + topics.EPISODE
+ODOM_TOPIC = "/" + topics.ODOM
+HUMANS_TOPIC = "/" + topics.HUMANS
+GOAL_TOPIC = "/" + topics.GOAL
 
 
 @lru_cache(maxsize=1)

@@ -24,7 +24,10 @@ import time
 from datetime import datetime
 from pathlib import Path
 
+from crowd_sim_node.config import SCENARIOS
+
 from ..names import POLICY_NAMES
+from ..settings import PlannerConfig
 from .executables import find_executable, package_prefix
 
 CHILDREN = ("recorder", "planner", "crowd_sim")
@@ -103,9 +106,13 @@ def _tail(path: Path, lines: int = 15) -> str:
 
 def _check_policy(args: argparse.Namespace) -> None:
     """Fail early, with the planner's own error, if the policy cannot be built."""
+    from crowd_sim_node.config import SimConfig
+
     from .planner_node import build_policy
 
-    build_policy(args.policy, args.scenario, args.model or "", -1, 10, 0.3, 1.0)
+    cfg = SimConfig.for_scenario(args.scenario)
+    build_policy(args.policy, args.scenario, args.model or "", -1, PlannerConfig.width, cfg.robot_radius,
+                 cfg.robot_v_pref)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -188,7 +195,7 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
         from .planner_node import build_policy
 
         cfg = SimConfig.for_scenario(args.scenario)
-        policy = build_policy(args.policy, args.scenario, args.model or "", -1, 10, cfg.robot_radius,
+        policy = build_policy(args.policy, args.scenario, args.model or "", -1, PlannerConfig.width, cfg.robot_radius,
                               cfg.robot_v_pref)
         metrics, _ = evaluate(policy, cfg, args.first_case, args.episodes, args.phase, progress=False)
         print("in-process `sg-dqn-nav evaluate` on the same cases (float64 state, no ROS):")
@@ -215,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", default="sg_dqn", choices=POLICY_NAMES,
                    help="planner policy (default sg_dqn, which needs the shipped model)")
     p.add_argument("--model", default=None, help="checkpoint for a learned policy (default: shipped model)")
-    p.add_argument("--scenario", default="simple", choices=("simple", "complex"))
+    p.add_argument("--scenario", default="simple", choices=SCENARIOS)
     p.add_argument("--phase", default="test", choices=("test", "val", "train"))
     p.add_argument("--first-case", type=int, default=0)
     p.add_argument("--output", default=None, help="run folder (default runs/demo/<date-time>)")

@@ -45,20 +45,6 @@ def params_from(cls: type, required: dict[str, str] | None = None) -> tuple[Para
                  for name, default, doc in knobs(cls))
 
 
-def positive(value) -> str | None:
-    return None if value > 0 else f"must be > 0, got {value}"
-
-
-def non_negative(value) -> str | None:
-    return None if value >= 0 else f"must be >= 0, got {value}"
-
-
-def one_of(*choices: str) -> Callable[[Any], str | None]:
-    def check(value) -> str | None:
-        return None if value in choices else f"must be one of {list(choices)}, got {value!r}"
-    return check
-
-
 def declare_params(node: Node, params: Sequence[Param]) -> SimpleNamespace:
     """Declare ``params`` on ``node`` (read-only, validated) and return their values by name."""
     checks = {p.name: p.check for p in params if p.check is not None}
