@@ -49,7 +49,7 @@ def test_shipped_models_navigate_test_cases(policy, scenario):
 
 
 #: Every seed's committed result: its test metrics with the validation that chose among seeds, beside its
-#: selected checkpoint (`sg-dqn-nav archive`, docs/results.md "Training plan").
+#: selected checkpoint (`sg-dqn-nav archive`, results/runs/training_plan.md).
 ARCHIVED_RUNS = Path(__file__).resolve().parents[1] / "results" / "runs"
 
 
