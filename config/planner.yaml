@@ -1,5 +1,5 @@
 # planner node (sg_dqn_nav/ros/planner_node.py): the declared defaults, generated from PlannerNodeSettings
-# (python -m sg_dqn_nav.schema --write config). Against the simulator add
+# (python -m sg_dqn_nav.ros.config_files --write config). Against the simulator add
 #   -p use_sim_time:=true   (and -p lockstep:=true for a lockstep simulator).
 planner:
   ros__parameters:

@@ -1,5 +1,5 @@
 # player node (sg_dqn_nav/ros/player_node.py): the declared defaults, generated from PlayerSettings
-# (python -m sg_dqn_nav.schema --write config); set bag:=<folder>.
+# (python -m sg_dqn_nav.ros.config_files --write config); set bag:=<folder>.
 player:
   ros__parameters:
     bag: ""                     # the bag folder to play (required)

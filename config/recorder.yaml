@@ -1,5 +1,5 @@
 # recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults, generated from RecorderSettings
-# (python -m sg_dqn_nav.schema --write config).
+# (python -m sg_dqn_nav.ros.config_files --write config).
 recorder:
   ros__parameters:
     output_dir: bags            # folder for the bags (created if missing); one sub-folder per episode

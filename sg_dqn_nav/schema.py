@@ -5,7 +5,7 @@ knob's name, default, type and description; the class's ``__post_init__`` checks
 ValueError that says what is wrong. Everything else is generated from that one place:
 
 - ROS parameters (name, default, description, read-only, the check): ``sg_dqn_nav.ros.params.params_from``;
-- the YAML files under ``config/``: :func:`render_yaml` (``python -m sg_dqn_nav.schema --write config``
+- the YAML files under ``config/``: :func:`render_yaml` (``python -m sg_dqn_nav.ros.config_files --write config``
   rewrites them; a test checks them);
 - command-line flags (type, default, help, the check): :func:`add_flags`;
 - ``KEY=VALUE`` settings (``--set``, ``--sim``): :func:`check_value`.
@@ -156,41 +156,3 @@ def render_yaml(node: str, cls: type, header: str, comment_column: int = 32, wid
         if block:
             lines += [f"      - {_yaml_scalar(item)}" for item in default]
     return "\n".join(lines) + "\n"
-
-
-#: The parameter files under config/: node name -> (module, settings class, header). Imported lazily: the ROS
-#: nodes' settings live beside the nodes.
-CONFIG_FILES = {
-    "crowd_sim": ("sg_dqn_nav.ros.sim_node", "CrowdSimSettings"),
-    "planner": ("sg_dqn_nav.ros.planner_node", "PlannerNodeSettings"),
-    "recorder": ("sg_dqn_nav.ros.recorder_node", "RecorderSettings"),
-    "player": ("sg_dqn_nav.ros.player_node", "PlayerSettings"),
-}
-
-
-def config_file_text(node: str) -> str:
-    """The generated text of ``config/<node>.yaml``."""
-    import importlib
-
-    module_name, cls_name = CONFIG_FILES[node]
-    module = importlib.import_module(module_name)
-    return render_yaml(node, getattr(module, cls_name), module.CONFIG_HEADER)
-
-
-def main(argv: list[str] | None = None) -> int:
-    import argparse
-    from pathlib import Path
-
-    parser = argparse.ArgumentParser(description="write the ROS parameter files generated from the settings classes")
-    parser.add_argument("--write", type=Path, metavar="DIR", required=True, help="folder (the repo's config/)")
-    args = parser.parse_args(argv)
-    args.write.mkdir(parents=True, exist_ok=True)
-    for node in CONFIG_FILES:
-        path = args.write / f"{node}.yaml"
-        path.write_text(config_file_text(node))
-        print(f"wrote {path}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -298,12 +298,12 @@ def test_config_files_hold_the_declared_defaults(node, table):
 
 @pytest.mark.parametrize("node", ["crowd_sim", "planner", "recorder", "player"])
 def test_config_files_are_generated_from_the_settings_classes(node):
-    """One schema: the YAML is what `python -m sg_dqn_nav.schema --write config` writes from the node's settings
-    dataclass (defaults, descriptions), so a knob added there and not here fails this test."""
-    from sg_dqn_nav.schema import config_file_text
+    """One schema: the YAML is what `python -m sg_dqn_nav.ros.config_files --write config` writes from the node's
+    settings dataclass (defaults, descriptions), so a knob added there and not here fails this test."""
+    from sg_dqn_nav.ros.config_files import config_file_text
 
     assert (CONFIG / f"{node}.yaml").read_text() == config_file_text(node), \
-        "config/ is stale: run `python -m sg_dqn_nav.schema --write config`"
+        "config/ is stale: run `python -m sg_dqn_nav.ros.config_files --write config`"
 
 
 def test_node_parameters_come_from_the_settings_classes():

@@ -76,7 +76,7 @@ MAX_WARM_HUMANS = 50
 
 CONFIG_HEADER = """\
 planner node (sg_dqn_nav/ros/planner_node.py): the declared defaults, generated from PlannerNodeSettings
-(python -m sg_dqn_nav.schema --write config). Against the simulator add
+(python -m sg_dqn_nav.ros.config_files --write config). Against the simulator add
   -p use_sim_time:=true   (and -p lockstep:=true for a lockstep simulator).
 """
 

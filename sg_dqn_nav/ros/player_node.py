@@ -32,7 +32,7 @@ TICK_S = 0.005
 
 CONFIG_HEADER = """\
 player node (sg_dqn_nav/ros/player_node.py): the declared defaults, generated from PlayerSettings
-(python -m sg_dqn_nav.schema --write config); set bag:=<folder>.
+(python -m sg_dqn_nav.ros.config_files --write config); set bag:=<folder>.
 """
 
 

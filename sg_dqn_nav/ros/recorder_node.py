@@ -74,7 +74,7 @@ def _rename_storage_in_metadata(metadata: Path, old: str, new: str) -> None:
 
 CONFIG_HEADER = """\
 recorder node (sg_dqn_nav/ros/recorder_node.py): the declared defaults, generated from RecorderSettings
-(python -m sg_dqn_nav.schema --write config).
+(python -m sg_dqn_nav.ros.config_files --write config).
 """
 
 

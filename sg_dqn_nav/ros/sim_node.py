@@ -63,7 +63,7 @@ from .spin import run_node
 
 CONFIG_HEADER = """\
 crowd_sim node (sg_dqn_nav/ros/sim_node.py): the declared defaults, generated from CrowdSimSettings
-(python -m sg_dqn_nav.schema --write config). Use with
+(python -m sg_dqn_nav.ros.config_files --write config). Use with
   crowd_sim --ros-args --params-file config/crowd_sim.yaml -p episodes:=20
 (-p after the file overrides it). Times: s; the node itself never uses sim time (it is the clock).
 """
