@@ -26,6 +26,33 @@ from .model import DuelingQNetwork, EnvironmentModel, ModelConfig
 from .settings import PlannerConfig
 
 
+def candidate_steps(robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor, next_humans: torch.Tensor,
+                    velocities: torch.Tensor, reward_cfg: RewardConfig, time_step: float, input_frame: str):
+    """One step of K candidate actions from each of B planning-frame states, the humans' next state given (the robot
+    is invisible: one prediction serves every candidate): the exact robot motion, the reward of each candidate, and
+    each successor state in its own planning frame. What the SG-DQN planner and the value baselines' lookahead share.
+
+    :param robot: (B, 9). :param humans: (B, N, 5). :param mask: (B, N) bool. :param next_humans: (B, N, 5) in the
+        frame of s. :param velocities: (B, K, 2) candidate velocities in the frame of s, m/s.
+    :return: (reward (``compute_reward``'s result, (B, K) fields), successor robot (B * K, 9), humans (B * K, N, 5),
+        mask (B * K, N)), the successors candidate-major within each state."""
+    B, N = mask.shape
+    K = velocities.shape[1]
+    start = robot[:, None, 0:2].expand(B, K, 2)  # the robot's position in the frame of s
+    end = start + velocities * time_step
+    reward = compute_reward(
+        start, end, robot[:, None, 5:7].expand(B, K, 2), robot[:, None, 4],
+        humans[:, None, :, 0:2].expand(B, K, N, 2), next_humans[:, None, :, 0:2].expand(B, K, N, 2),
+        humans[:, None, :, 4].expand(B, K, N), reward_cfg, human_mask=mask[:, None, :].expand(B, K, N))
+    next_robot = robot[:, None, :].expand(B, K, robot.shape[-1]).clone()
+    next_robot[..., 0:2] = end
+    next_robot[..., 2:4] = velocities
+    dim = next_humans.shape[-1]
+    r2, h2 = to_planning_frame(next_robot.reshape(B * K, -1),
+                               next_humans[:, None].expand(B, K, N, dim).reshape(B * K, N, dim), input_frame)
+    return reward, r2, h2, mask.repeat_interleave(K, dim=0)
+
+
 def planner_terminal_mask(model_cfg: ModelConfig, wanted: bool = PlannerConfig.terminal_mask) -> bool:
     """Whether the planner may use its terminal mask with these Q networks: not with a batch-centred Q
     (``dueling_mean = 'batch'``), whose values carry a constant per forward call that a zeroed bootstrap would
@@ -54,30 +81,12 @@ class RolloutPlanner:
 
     def _expand(self, robot, humans, mask, q, width):
         """Top-``width`` candidates of each state and their predicted successors (goal frame of s)."""
-        B, N = mask.shape
         top_q, top_a = torch.topk(q, width, dim=1)  # (B, k)
         next_humans = self.env_model(robot, humans, mask)  # (B, N, 5), one prediction per state
-        vel = self.actions[top_a]  # (B, k, 2), the planning frame of s
-        dt = self.cfg.time_step
-        goal = robot[:, None, 5:7].expand(B, width, 2)
-        start = robot[:, None, 0:2].expand(B, width, 2)  # the origin in the goal frame
-        end = start + vel * dt
-        reward = compute_reward(
-            start, end, goal, robot[:, None, 4],
-            humans[:, None, :, 0:2].expand(B, width, N, 2), next_humans[:, None, :, 0:2].expand(B, width, N, 2),
-            humans[:, None, :, 4].expand(B, width, N), self.reward,
-            human_mask=mask[:, None, :].expand(B, width, N),
-        )
-        # Successor states in the frame of s, then (goal frame) re-centred into their own goal frame.
-        next_robot = robot[:, None, :].expand(B, width, robot.shape[-1]).clone()
-        next_robot[..., 0:2] = end
-        next_robot[..., 2:4] = vel
-        flat_robot = next_robot.reshape(B * width, -1)
-        dim = next_humans.shape[-1]
-        flat_humans = next_humans[:, None].expand(B, width, N, dim).reshape(B * width, N, dim)
-        r2, h2 = to_planning_frame(flat_robot, flat_humans, self.input_frame)
+        reward, r2, h2, m2 = candidate_steps(robot, humans, mask, next_humans, self.actions[top_a], self.reward,
+                                             self.cfg.time_step, self.input_frame)
         done = reward.collision | reward.reached_goal
-        return top_q, top_a, reward.reward, done, r2, h2, mask.repeat_interleave(width, dim=0)
+        return top_q, top_a, reward.reward, done, r2, h2, m2
 
     def _value(self, robot, humans, mask, depth) -> torch.Tensor:
         """max_a Q^depth(s, a) over the candidates, (B,)."""

@@ -42,11 +42,11 @@ from torch import nn
 
 from crowd_sim_node.config import RewardConfig, SimConfig
 from crowd_sim_node.frames import action_table, to_goal_frame, to_planning_frame, translated_no_rotation
-from crowd_sim_node.reward import compute_reward
 
 from .learners import SeedAdam, _SeedsFlattened, model_loss
 from .model import _NEG, _mlp, stack_seeds, unstack_seed
 from .names import VALUE_POLICIES
+from .planner import candidate_steps
 from .settings import check_input_frame, upgrade_settings
 from .sgdqn import TracedDecisionPolicy, _TracedBuckets, checkpoint_header, checkpoint_policy, read_checkpoint
 
@@ -377,21 +377,8 @@ class OneStepLookahead:
             next_humans = constant_velocity(humans, dt)
         else:
             next_humans = self.predictor(robot, humans, mask)
-        vel = self.actions[None].expand(B, A, 2)
-        start = robot[:, None, 0:2].expand(B, A, 2)  # the origin in the goal frame
-        end = start + vel * dt
-        reward = compute_reward(
-            start, end, robot[:, None, 5:7].expand(B, A, 2),
-            robot[:, None, 4], humans[:, None, :, 0:2].expand(B, A, N, 2),
-            next_humans[:, None, :, 0:2].expand(B, A, N, 2), humans[:, None, :, 4].expand(B, A, N), self.reward,
-            human_mask=mask[:, None, :].expand(B, A, N))
-        next_robot = robot[:, None, :].expand(B, A, robot.shape[-1]).clone()
-        next_robot[..., 0:2] = end
-        next_robot[..., 2:4] = vel
-        dim = next_humans.shape[-1]
-        r2, h2 = to_planning_frame(next_robot.reshape(B * A, -1),
-                                   next_humans[:, None].expand(B, A, N, dim).reshape(B * A, N, dim), self.input_frame)
-        m2 = mask.repeat_interleave(A, dim=0)
+        reward, r2, h2, m2 = candidate_steps(robot, humans, mask, next_humans, self.actions[None].expand(B, A, 2),
+                                             self.reward, dt, self.input_frame)
         if self.local_map_cfg is not None:
             # The local map is rotation and translation invariant: one per state serves all its candidates.
             occupancy = local_map(next_humans, mask, *self.local_map_cfg)
