@@ -31,7 +31,7 @@ sys.path.insert(0, str(REPO))
 from bench_planner import load_states  # noqa: E402
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
-from sg_dqn_nav.cli import PAPER_ROWS  # noqa: E402
+from sg_dqn_nav.paper import PAPER_ROWS  # noqa: E402
 from sg_dqn_nav.learners import make_learner  # noqa: E402
 from sg_dqn_nav.names import TABLE_POLICIES  # noqa: E402
 from sg_dqn_nav.policies import make_policy  # noqa: E402

@@ -10,6 +10,7 @@ from pathlib import Path
 from crowd_sim_node.config import SCENARIOS
 
 from .names import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
+from .paper import PAPER_ROWS, PAPER_SEEDS
 from .schema import add_flags
 from .settings import PlannerConfig, TrainConfig
 
@@ -62,34 +63,6 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"wrote {args.json}")
     return 0
 
-
-# The paper's Table I (simple) and Table II (complex), for side-by-side printing.
-PAPER_ROWS = {
-    "simple": {
-        "orca": dict(success=0.824, collision=0.176, nav_time=12.07, disc_rate=0.053, avg_return=4.476,
-                     run_time_ms=0.05),
-        "dueling_dqn": dict(success=0.986, collision=0.013, nav_time=11.25, disc_rate=0.011, avg_return=6.120,
-                            run_time_ms=2.67),
-        "lm_sarl": dict(success=0.997, collision=0.003, nav_time=10.95, disc_rate=0.013, avg_return=6.297,
-                        run_time_ms=42.50),
-        "mp_rgl": dict(success=0.997, collision=0.003, nav_time=10.57, disc_rate=0.017, avg_return=6.388,
-                       run_time_ms=23.07),
-        "sg_dqn": dict(success=0.996, collision=0.004, nav_time=10.15, disc_rate=0.025, avg_return=6.507,
-                       run_time_ms=10.18),
-    },
-    "complex": {
-        "orca": dict(success=0.769, collision=0.222, nav_time=13.88, disc_rate=0.095, avg_return=3.689,
-                     run_time_ms=0.08),
-        "dueling_dqn": dict(success=0.950, collision=0.048, nav_time=13.66, disc_rate=0.029, avg_return=5.283,
-                            run_time_ms=2.76),
-        "lm_sarl": dict(success=0.993, collision=0.007, nav_time=12.47, disc_rate=0.015, avg_return=5.860,
-                        run_time_ms=53.10),
-        "mp_rgl": dict(success=0.994, collision=0.006, nav_time=11.88, disc_rate=0.028, avg_return=6.033,
-                       run_time_ms=29.04),
-        "sg_dqn": dict(success=0.992, collision=0.008, nav_time=11.71, disc_rate=0.032, avg_return=6.035,
-                       run_time_ms=14.12),
-    },
-}
 
 
 def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_seed: bool = False) -> None:
@@ -462,7 +435,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("sweep", help="train and test a grid of policies x scenarios x seeds on a Dask cluster")
     p.add_argument("--policies", nargs="+", default=["sg_dqn"], choices=LEARNED_POLICIES)
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
-    p.add_argument("--seeds", nargs="+", type=_non_negative_int, default=[7, 17, 27, 37, 47, 57],
+    p.add_argument("--seeds", nargs="+", type=_non_negative_int, default=list(PAPER_SEEDS),
                    help="seeds of every group, trained together in one process (default: the paper's six)")
     p.add_argument("--seeds-per-group", type=_positive_int, default=None, metavar="K",
                    help="train a group's seeds K at a time, one process (Dask task) each, e.g. 3 to keep two "
