@@ -330,13 +330,7 @@ def _positive_int(text: str) -> int:
     return value
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="sg-dqn-nav",
-        description="SG-DQN crowd navigation: simulator, evaluation harness and tools. "
-                    "Units: metres, seconds, m/s.")
-    sub = parser.add_subparsers(dest="command", required=True)
-
+def _add_orca_parser(sub) -> None:
     p = sub.add_parser("orca", help="replay an RVO2 reference case through the crowd model (re-goaling off)")
     p.add_argument("--case", required=True, type=Path,
                    help="an orca-case/1 JSON file (e.g. shared/reference/orca_cases/01_circle5_seed1000.json)")
@@ -344,6 +338,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="number of 0.25 s steps to simulate (default: the file's 'steps')")
     p.set_defaults(func=_cmd_orca)
 
+
+def _add_evaluate_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="run held-out cases with a policy and print the paper's metrics row")
     p.add_argument("--policy", required=True,
                    help="sg_dqn (planning d=1, k=10), dueling_dqn (trained at d=0), lm_sarl, mp_rgl (value networks "
@@ -378,6 +374,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_evaluate)
 
+
+def _add_table_parser(sub) -> None:
     p = sub.add_parser("table", help="evaluate several policies on the same test cases and print the paper's table")
     p.add_argument("--scenario", choices=SCENARIOS, default=None, help="default simple")
     p.add_argument("--policies", default=None,
@@ -406,6 +404,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     p.set_defaults(func=_cmd_table)
 
+
+def _add_train_parser(sub) -> None:
     p = sub.add_parser("train", help="train a learned policy (Algorithm 1), one seed or several at once")
     p.add_argument("--policy", default="sg_dqn", choices=LEARNED_POLICIES,
                    help="sg_dqn (planner + jointly trained environment model), dueling_dqn (trained at "
@@ -432,6 +432,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_train)
 
+
+def _add_sweep_parser(sub) -> None:
     p = sub.add_parser("sweep", help="train and test a grid of policies x scenarios x seeds on a Dask cluster")
     p.add_argument("--policies", nargs="+", default=["sg_dqn"], choices=LEARNED_POLICIES)
     p.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
@@ -457,6 +459,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dashboard", action="store_true", help="local cluster: serve the Dask dashboard on 127.0.0.1:8787")
     p.set_defaults(func=_cmd_sweep)
 
+
+def _add_archive_parser(sub) -> None:
     p = sub.add_parser("archive", help="copy a sweep's evaluated seeds (configs, logs, curves, selected checkpoints, "
                                        "test metrics) to a folder to commit")
     p.add_argument("sweep", type=Path, help="a `sg-dqn-nav sweep --out` folder")
@@ -464,6 +468,8 @@ def build_parser() -> argparse.ArgumentParser:
                    "<policy>_<scenario>/seed_<N>/ plus sweep_manifest.json")
     p.set_defaults(func=_cmd_archive)
 
+
+def _add_render_parser(sub) -> None:
     p = sub.add_parser("render", help="draw one episode as a GIF (or one step as a PNG), from a bag or a policy")
     p.add_argument("--bag", type=Path, default=None, help="an episode bag folder (recorded by the recorder)")
     p.add_argument("--policy", default=None, choices=POLICY_NAMES, help="simulate this policy instead")
@@ -476,6 +482,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, default=4.0, help="GIF frames per second (default 4 = real time)")
     p.set_defaults(func=_cmd_render)
 
+
+def _add_figures_parser(sub) -> None:
     p = sub.add_parser("figures", help="regenerate the paper-style figures (Fig. 5 trajectories, Fig. 6 attention, "
                                        "Fig. 4 training curves from --runs)")
     p.add_argument("--out", type=Path, default=Path("docs/figures"), help="folder (default docs/figures)")
@@ -486,6 +494,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", nargs="*", default=[], help="training run folders for Fig. 4 curves")
     p.set_defaults(func=_cmd_figures)
 
+
+def _add_curves_parser(sub) -> None:
     p = sub.add_parser("curves", help="Fig. 4 for every method at once: training curves, mean over seeds, from "
                                       "training run folders (train_log.csv or an archive's train_curve.csv)")
     p.add_argument("runs", nargs="+", type=Path,
@@ -498,6 +508,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "error)")
     p.set_defaults(func=_cmd_curves)
 
+
+def _add_select_parser(sub) -> None:
     p = sub.add_parser("select", help="re-validate a training run's checkpoints on more validation cases, pick one")
     p.add_argument("run", type=Path, help="a `sg-dqn-nav train --out` folder (its ckpt_<episode>.pt files)")
     p.add_argument("--val-cases", type=_positive_int, default=1000, help="validation cases (default 1000)")
@@ -508,12 +520,31 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")
     p.set_defaults(func=_cmd_select)
 
+
+def _add_bag_metrics_parser(sub) -> None:
     p = sub.add_parser("bag-metrics", help="the paper's metrics from a folder of recorded episode bags (no ROS graph)")
     p.add_argument("folder", type=Path, help="a bag folder, or a folder of bags (the recorder's output_dir)")
     p.add_argument("--strict", action="store_true",
                    help="fail (exit 2) on the first bag that cannot count instead of skipping it with a warning")
     p.add_argument("--json", default=None, help="write the metrics and per-episode records to this JSON file")
     p.set_defaults(func=_cmd_bag_metrics)
+
+
+#: Every subcommand, in the order ``--help`` lists them: each adds its parser (flags and handler).
+SUBCOMMAND_PARSERS = (
+    _add_orca_parser, _add_evaluate_parser, _add_table_parser, _add_train_parser, _add_sweep_parser,
+    _add_archive_parser, _add_render_parser, _add_figures_parser, _add_curves_parser, _add_select_parser,
+    _add_bag_metrics_parser)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="sg-dqn-nav",
+        description="SG-DQN crowd navigation: simulator, evaluation harness and tools. "
+                    "Units: metres, seconds, m/s.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add_parser in SUBCOMMAND_PARSERS:
+        add_parser(sub)
     return parser
 
 
