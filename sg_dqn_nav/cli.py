@@ -223,7 +223,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from .render import frames_from_policy, write
+    from .tools.render import frames_from_policy, write
     from .ros.figure import frames_from_bag
 
     if (args.bag is None) == (args.policy is None):
@@ -238,7 +238,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_figures(args: argparse.Namespace) -> int:
-    from .figures import make_figures
+    from .tools.figures import make_figures
 
     for path in make_figures(args.out, args.scenario, args.case, args.attention_step, args.runs):
         print(f"wrote {path}")
@@ -246,7 +246,7 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 
 def _cmd_curves(args: argparse.Namespace) -> int:
-    from .curves import aggregate, find_runs, plot_comparison
+    from .tools.curves import aggregate, find_runs, plot_comparison
 
     runs = find_runs(args.runs, exclude=args.exclude)
     for (scenario, policy), curve in sorted(aggregate(runs).items()):

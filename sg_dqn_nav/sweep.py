@@ -467,7 +467,7 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
 def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     """Copy what later work needs of a sweep's evaluated seeds into ``dest/<policy>_<scenario>/seed_<N>/``:
     config.json, val_log.json, training_curves.png, ``train_curve.csv`` (the 100-episode means of its
-    train_log.csv every 100 episodes, ``sg_dqn_nav.curves``), the selected checkpoint
+    train_log.csv every 100 episodes, ``sg_dqn_nav.tools.curves``), the selected checkpoint
     (``selected_ckpt_<episode>.pt``) and ``test_metrics.json`` (the ``evaluate --json`` layout plus seed,
     selection and spec; no per-episode records), and the manifest as ``dest/sweep_manifest.json``. Not the replay
     states or the other checkpoints. Returns the seed folders written; rerunning overwrites them (a sweep archived
@@ -475,7 +475,7 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     left where they are."""
     import shutil
 
-    from .curves import read_train_log, training_curve, write_training_curve
+    from .tools.curves import read_train_log, training_curve, write_training_curve
 
     folder, dest = Path(folder), Path(dest)
     manifest = load_manifest(folder)

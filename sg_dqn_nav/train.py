@@ -526,7 +526,7 @@ def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .curves import running_mean, running_nav_time
+    from .tools.curves import running_mean, running_nav_time
 
     ep = np.array([h["episode"] for h in history])
     panels = [("total reward", running_mean([h["total_reward"] for h in history])),

@@ -335,7 +335,7 @@ def test_bag_metrics_skips_bad_bags_with_their_reason_and_strict_fails(run, tmp_
 def test_a_recorded_episode_renders_from_its_bag(run, tmp_path):
     from PIL import Image
 
-    from sg_dqn_nav.render import write
+    from sg_dqn_nav.tools.render import write
     from sg_dqn_nav.ros.figure import frames_from_bag
 
     _, bags, records = run

@@ -1,4 +1,4 @@
-"""Fig. 4 over seeds (sg_dqn_nav.curves): the running means by hand, run discovery, aggregation, the CLI."""
+"""Fig. 4 over seeds (sg_dqn_nav.tools.curves): the running means by hand, run discovery, aggregation, the CLI."""
 from __future__ import annotations
 
 import json
@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sg_dqn_nav.curves import (CURVE_COLUMNS, aggregate, find_runs, read_train_log, read_training_curve,
+from sg_dqn_nav.tools.curves import (CURVE_COLUMNS, aggregate, find_runs, read_train_log, read_training_curve,
                                training_curve, write_training_curve)
 
 REPO = Path(__file__).resolve().parents[1]
@@ -114,7 +114,7 @@ def test_aggregate_averages_seeds_on_the_episodes_all_of_them_reached(tmp_path):
                            str(tmp_path / "f")], cwd=REPO, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and "no sampled episode common to all its seeds" in proc.stdout, proc.stderr
     # ... with every=1 they share episodes 1..5, and seed 17 is seed 7 plus 1 in total reward
-    from sg_dqn_nav.curves import RunCurve
+    from sg_dqn_nav.tools.curves import RunCurve
 
     runs = [RunCurve("mp_rgl", "complex", 7, tmp_path, training_curve(HISTORY, every=1)),
             RunCurve("mp_rgl", "complex", 17, tmp_path, training_curve(long_history, every=1))]

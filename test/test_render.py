@@ -4,7 +4,7 @@ import pytest
 from PIL import Image
 
 from sg_dqn_nav.cli import main as cli_main
-from sg_dqn_nav.render import frames_from_policy, write
+from sg_dqn_nav.tools.render import frames_from_policy, write
 
 
 def test_an_orca_episode_becomes_a_gif_with_one_frame_per_state(tmp_path):
@@ -44,7 +44,7 @@ def test_bad_render_requests_exit_2_with_a_message(args, message, tmp_path, caps
 def test_the_paper_figures_are_regenerated(tmp_path):
     import csv
 
-    from sg_dqn_nav.figures import make_figures
+    from sg_dqn_nav.tools.figures import make_figures
 
     run = tmp_path / "run"
     run.mkdir()

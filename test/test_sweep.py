@@ -274,7 +274,7 @@ def test_a_sweeps_seed_results_read_as_result_files_and_merge_with_others(tiny_s
 def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_path):
     import torch
 
-    from sg_dqn_nav.curves import read_train_log, read_training_curve, training_curve
+    from sg_dqn_nav.tools.curves import read_train_log, read_training_curve, training_curve
 
     out, _ = tiny_sweep
     dest = tmp_path / "archived"

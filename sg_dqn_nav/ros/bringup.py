@@ -204,7 +204,7 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
     (out / "metrics.json").write_text(json.dumps([{**key, **metrics, "run_time_ms": None}  # N/A from bags
                                                   for key, _, metrics in groups], indent=1))
     print(f"figure: {figure}")
-    from ..render import write
+    from ..tools.render import write
     from .figure import frames_from_bag
 
     first = find_bags(bags)[0]

@@ -1,5 +1,5 @@
 """Drawing recorded episodes: the trajectory figure (matplotlib, Agg backend: no display needed) and a bag's
-frames for ``sg_dqn_nav.render`` (``render --bag``)."""
+frames for ``sg_dqn_nav.tools.render`` (``render --bag``)."""
 from __future__ import annotations
 
 import math
@@ -10,7 +10,7 @@ import numpy as np
 from crowd_sim_node.config import SCENARIOS, TIME_STEP
 from crowd_sim_node.env import Observation
 
-from ..render import EpisodeFrames
+from ..tools.render import EpisodeFrames
 
 
 def trajectory_figure(episodes, path: str | Path, max_panels: int = 6, every: int = 8) -> Path:

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .names import METHOD_LABELS, TABLE_POLICIES
+from ..names import METHOD_LABELS, TABLE_POLICIES
 
 #: The columns of ``train_curve.csv``: the episode, how many episodes the window holds, then running means.
 CURVE_COLUMNS = ("episode", "window", "success", "collision", "timeout", "total_reward", "avg_return",

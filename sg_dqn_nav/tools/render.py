@@ -33,7 +33,7 @@ class EpisodeFrames:
 def frames_from_policy(policy_name: str, scenario: str, phase: str, case: int,
                        model: str | None = None) -> EpisodeFrames:
     """Run case (phase, case) with the policy, recording every state (and SG-DQN's attention)."""
-    from .policies import make_policy
+    from ..policies import make_policy
 
     cfg = SimConfig.for_scenario(scenario)
     policy = make_policy(policy_name, cfg, model)
@@ -57,7 +57,7 @@ def frames_from_policy(policy_name: str, scenario: str, phase: str, case: int,
 
 def draw(frames: EpisodeFrames, t: int) -> np.ndarray:
     """Frame ``t`` as an (H, W, 3) uint8 image."""
-    from .gym import render_scene
+    from ..gym import render_scene
 
     cfg = SimConfig.for_scenario(frames.scenario)
     if not 0 <= t < len(frames.states):

@@ -19,8 +19,8 @@ from crowd_sim_node.config import SimConfig
 
 def fig5_policies(scenario: str) -> tuple[str, ...]:
     """The paper's methods that can run in ``scenario`` here: ORCA and every learned one with a shipped model."""
-    from .names import TABLE_POLICIES
-    from .sgdqn import shipped_model
+    from ..names import TABLE_POLICIES
+    from ..sgdqn import shipped_model
 
     def shipped(name: str) -> bool:
         try:
@@ -40,7 +40,7 @@ def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .names import METHOD_LABELS
+    from ..names import METHOD_LABELS
 
     cfg = SimConfig.for_scenario(scenario)
     fig, axes = plt.subplots(1, len(episodes), figsize=(5 * len(episodes), 5.8), squeeze=False)
@@ -94,7 +94,7 @@ def fig6_attention(frames, scenario: str, case: int, step: int, out: Path) -> Pa
 def training_curves(run: Path, out: Path) -> Path:
     """Fig. 4 from a training run's ``train_log.csv``."""
     from .curves import read_train_log
-    from .train import plot_training_curves
+    from ..train import plot_training_curves
 
     made = plot_training_curves(out, read_train_log(Path(run) / "train_log.csv"))
     target = out / f"training_curves_{Path(run).name}.png"
