@@ -173,8 +173,7 @@ class QLearner:
         self.seed_list = list(seeds)
         S = self.seeds = len(seeds)
         self.model_cfg = ModelConfig.for_training(train_cfg)
-        batch_centred = self.model_cfg.dueling_mean == "batch"
-        if batch_centred:
+        if self.model_cfg.dueling_mean == "batch":
             self.target_width = 0
         self.input_frame = train_cfg.input_frame
         self.step_discount = sim_cfg.step_discount(train_cfg.gamma)
