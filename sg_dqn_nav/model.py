@@ -23,7 +23,7 @@ from torch.nn import functional as F
 from crowd_sim_node.env import HUMAN_DIM, ROBOT_DIM
 from crowd_sim_node.frames import N_ACTIONS, translated_no_rotation
 
-from .settings import Q_NETWORK_FORMS
+from .settings import Q_NETWORK_FORMS, check_choices
 
 _NEG = -1e9
 
@@ -84,9 +84,7 @@ class ModelConfig:
     """'residual' or 'absolute'."""
 
     def __post_init__(self) -> None:
-        for name, allowed in Q_NETWORK_FORMS.items():
-            if getattr(self, name) not in allowed:
-                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        check_choices(self, Q_NETWORK_FORMS)
 
     @classmethod
     def for_training(cls, train_cfg) -> "ModelConfig":

@@ -46,6 +46,13 @@ class PlannerConfig:
             raise ValueError(f"planning depth must be >= 0 and width >= 1, got d={self.depth}, k={self.width}")
 
 
+def check_choices(cfg, table: dict[str, tuple[str, ...]]) -> None:
+    """Raise ValueError naming the first field of ``cfg`` whose value is not among its choices in ``table``."""
+    for name, choices in table.items():
+        if getattr(cfg, name) not in choices:
+            raise ValueError(f"{name} must be one of {choices}, got {getattr(cfg, name)!r}")
+
+
 def check_input_frame(policy: str, frame: str) -> None:
     """Raise ValueError unless ``frame`` is one of INPUT_FRAMES and available to ``policy`` ('translated' is an
     MP-RGL diagnostic; TrainConfig and the networks' configs check alike)."""
@@ -130,9 +137,7 @@ class TrainConfig:
         if self.policy not in LEARNED_POLICIES:
             raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
         check_input_frame(self.policy, self.input_frame)
-        for name, choices in (*Q_NETWORK_FORMS.items(), ("replay_sampling", REPLAY_SAMPLINGS)):
-            if getattr(self, name) not in choices:
-                raise ValueError(f"{name} must be one of {choices}, got {getattr(self, name)!r}")
+        check_choices(self, {**Q_NETWORK_FORMS, "replay_sampling": REPLAY_SAMPLINGS})
         changed = [name for name, choices in Q_NETWORK_FORMS.items() if getattr(self, name) != choices[0]]
         if changed and self.policy in VALUE_POLICIES:
             raise ValueError(f"{', '.join(changed)} shape the Q networks (sg_dqn, dueling_dqn), not {self.policy}")
