@@ -32,11 +32,11 @@ from bench_planner import load_states  # noqa: E402
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from sg_dqn_nav.paper import PAPER_ROWS  # noqa: E402
-from sg_dqn_nav.learners import make_learner  # noqa: E402
-from sg_dqn_nav.names import TABLE_POLICIES  # noqa: E402
-from sg_dqn_nav.policies import make_policy  # noqa: E402
-from sg_dqn_nav.sgdqn import shipped_model  # noqa: E402
-from sg_dqn_nav.train import TrainConfig  # noqa: E402
+from sg_dqn_nav.methods import make_learner  # noqa: E402
+from sg_dqn_nav.common.registry import TABLE_POLICIES  # noqa: E402
+from sg_dqn_nav.methods import make_policy  # noqa: E402
+from sg_dqn_nav.common.checkpoint import shipped_model  # noqa: E402
+from sg_dqn_nav.training.config import TrainConfig  # noqa: E402
 
 
 def policies_for(scenario: str, tmp: Path) -> dict:

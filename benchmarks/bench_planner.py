@@ -27,8 +27,8 @@ sys.path.insert(0, str(REPO))
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from crowd_sim_node.reference_data import require_reference_dir  # noqa: E402
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel  # noqa: E402
-from sg_dqn_nav.sgdqn import Checkpoint, SGDQNPolicy, load_checkpoint  # noqa: E402
+from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel  # noqa: E402
+from sg_dqn_nav.methods.sg_dqn.policy import Checkpoint, SGDQNPolicy, load_checkpoint  # noqa: E402
 
 
 def shared_dir() -> Path:

@@ -61,7 +61,7 @@ def _stop(proc: subprocess.Popen) -> int:
 
 def episode_states(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
     """``n`` world-frame states along ORCA episodes of the simple scenario."""
-    from sg_dqn_nav.policies import make_policy
+    from sg_dqn_nav.methods import make_policy
 
     cfg = SimConfig.for_scenario("simple")
     sim, policy, states, case = CrowdSim(cfg), make_policy("orca", cfg), [], 0
@@ -75,8 +75,8 @@ def episode_states(n: int) -> list[tuple[np.ndarray, np.ndarray]]:
 
 
 def untrained_checkpoint(folder: Path) -> Path:
-    from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel
-    from sg_dqn_nav.sgdqn import save_checkpoint
+    from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel
+    from sg_dqn_nav.methods.sg_dqn.policy import save_checkpoint
 
     return save_checkpoint(folder / "untrained.pt", DuelingQNetwork(), EnvironmentModel(),
                            SimConfig.for_scenario("simple"))
@@ -217,7 +217,7 @@ def main() -> int:
         model = args.model
         if model is None:
             try:
-                from sg_dqn_nav.sgdqn import shipped_model
+                from sg_dqn_nav.common.checkpoint import shipped_model
 
                 model = str(shipped_model("simple"))
             except FileNotFoundError:

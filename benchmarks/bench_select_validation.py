@@ -1,7 +1,7 @@
 """`select`'s batched validation of a checkpoint: the lookahead in chunks against the whole batch in one call.
 
 For the shipped models of the value baselines (and any checkpoint given), validation cases 0..N-1 with
-``sg_dqn_nav.selection.LOOKAHEAD_CANDIDATES_PER_CALL`` at its default and at "everything in one call",
+``sg_dqn_nav.training.selection.LOOKAHEAD_CANDIDATES_PER_CALL`` at its default and at "everything in one call",
 interleaved round by round in one process, one torch thread; prints wall, user and system time and the
 page faults of each, and checks that both give the same metrics.
 
@@ -21,7 +21,7 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-import sg_dqn_nav.selection as selection  # noqa: E402
+import sg_dqn_nav.training.selection as selection  # noqa: E402
 
 DEFAULT_MODELS = [REPO / "sg_dqn_nav/models" / f"{p}_complex.pt" for p in ("lm_sarl", "mp_rgl")]
 

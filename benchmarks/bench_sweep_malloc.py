@@ -21,7 +21,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 from bench_train_seeds import _child_result  # noqa: E402
-from sg_dqn_nav.names import LEARNED_POLICIES  # noqa: E402
+from sg_dqn_nav.common.registry import LEARNED_POLICIES  # noqa: E402
 
 CHILD = r"""
 import json, resource, sys, tempfile, threading, time
@@ -29,7 +29,7 @@ from pathlib import Path
 import torch
 torch.set_num_threads(1)
 sys.path.insert(0, sys.argv[1])
-from sg_dqn_nav.train import policy_train_config, train_seeds
+from sg_dqn_nav.training.train import policy_train_config, train_seeds
 policy, scenario, episodes, S = sys.argv[2], sys.argv[3], int(sys.argv[4]), int(sys.argv[5])
 seeds = [7, 17, 27, 37, 47, 57, 67, 77][:S]
 cfg = policy_train_config(policy, scenario, seeds[0], dict(val_interval=episodes, val_cases=10,

@@ -26,7 +26,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
-from sg_dqn_nav.names import LEARNED_POLICIES  # noqa: E402
+from sg_dqn_nav.common.registry import LEARNED_POLICIES  # noqa: E402
 PAPER_SEEDS = [7, 17, 27, 37, 47, 57, 67, 77]
 
 CHILD = r"""
@@ -35,7 +35,7 @@ from pathlib import Path
 import torch
 torch.set_num_threads(1)
 sys.path.insert(0, sys.argv[1])
-from sg_dqn_nav.train import policy_train_config, train_seeds
+from sg_dqn_nav.training.train import policy_train_config, train_seeds
 scenario, episodes, seeds, policy = sys.argv[2], int(sys.argv[3]), json.loads(sys.argv[4]), sys.argv[5]
 cfg = policy_train_config(policy, scenario, seeds[0], dict(val_interval=episodes, val_cases=10,
                           target_update_episodes=min(500, episodes)), episodes)

@@ -35,9 +35,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from sg_dqn_nav import model as model_module  # noqa: E402
-from sg_dqn_nav.learners import make_learner, model_loss, prediction_loss, td_target  # noqa: E402
-from sg_dqn_nav.model import GraphEncoder  # noqa: E402
-from sg_dqn_nav.train import ReplayMemory, TrainConfig  # noqa: E402
+from sg_dqn_nav.methods import make_learner
+from sg_dqn_nav.common.learner import model_loss, prediction_loss
+from sg_dqn_nav.methods.sg_dqn.learner import td_target  # noqa: E402
+from sg_dqn_nav.methods.sg_dqn.networks import GraphEncoder  # noqa: E402
+from sg_dqn_nav.training.train import ReplayMemory
+from sg_dqn_nav.training.config import TrainConfig  # noqa: E402
 
 BATCH = 100
 

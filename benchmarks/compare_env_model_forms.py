@@ -29,7 +29,7 @@ import torch
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from crowd_sim_node.frames import to_planning_frame  # noqa: E402
-from sg_dqn_nav.model import EnvironmentModel, ModelConfig  # noqa: E402
+from sg_dqn_nav.methods.sg_dqn.networks import EnvironmentModel, ModelConfig  # noqa: E402
 
 TIME_STEP = 0.25  # s; the simulator's (crowd_sim_node.config.SimConfig.time_step)
 FRAMES = ("goal", "reference")

@@ -25,8 +25,8 @@ from crowd_sim_node.env import CrowdSim, next_reach_count  # noqa: E402
 from crowd_sim_node.frames import goal_frame_to_world, to_goal_frame  # noqa: E402
 from crowd_sim_node.metrics import compute_metrics  # noqa: E402
 from sg_dqn_nav.evaluate import run_episode  # noqa: E402
-from sg_dqn_nav.planner import RolloutPlanner  # noqa: E402
-from sg_dqn_nav.sgdqn import SGDQNPolicy  # noqa: E402
+from sg_dqn_nav.methods.sg_dqn.planner import RolloutPlanner  # noqa: E402
+from sg_dqn_nav.methods.sg_dqn.policy import SGDQNPolicy  # noqa: E402
 
 
 def true_next_humans(sim: CrowdSim) -> np.ndarray:

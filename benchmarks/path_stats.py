@@ -32,8 +32,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from crowd_sim_node.config import SimConfig  # noqa: E402
 from crowd_sim_node.env import CrowdSim  # noqa: E402
 from sg_dqn_nav.evaluate import run_episode  # noqa: E402
-from sg_dqn_nav.names import TABLE_POLICIES  # noqa: E402
-from sg_dqn_nav.policies import make_policy  # noqa: E402
+from sg_dqn_nav.common.registry import TABLE_POLICIES  # noqa: E402
+from sg_dqn_nav.methods import make_policy  # noqa: E402
 
 SLOW = 0.3
 """m/s: below this a step counts as slow (the action set's lowest non-zero speed is 0.2)."""
@@ -92,7 +92,7 @@ def without_predictor(policy):
     of its motion predictor; a ValueError for a policy without a predictor."""
     from dataclasses import replace
 
-    from sg_dqn_nav.value_baselines import ValueLookaheadPolicy
+    from sg_dqn_nav.methods.value_lookahead import ValueLookaheadPolicy
 
     if not isinstance(policy, ValueLookaheadPolicy) or policy.checkpoint.predictor is None:
         raise ValueError(f"{policy.name} has no motion predictor to replace (only mp_rgl has one)")

@@ -21,7 +21,7 @@ mkdir -p "$OUT"
 # One line per evaluation: policy scenario seed model ("-" seed and model for ORCA).
 POLICIES="$POLICIES" python - <<'PY' > "$OUT/.todo"
 import glob, os
-from sg_dqn_nav.sweep import read_seed_result
+from sg_dqn_nav.training.sweep import read_seed_result
 wanted = os.environ["POLICIES"].split()
 files = sorted(glob.glob("results/runs/*/test_metrics.json") + glob.glob("results/runs/*/seed_*/test_metrics.json")
                + glob.glob("results/runs/sweep_*/*/seed_*/test_metrics.json"))

@@ -9,10 +9,11 @@ from pathlib import Path
 
 from crowd_sim_node.config import SCENARIOS
 
-from .names import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
+from .common.registry import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
 from .paper import PAPER_ROWS, PAPER_SEEDS
 from .schema import add_flags
-from .settings import PlannerConfig, TrainConfig
+from .common.settings import PlannerConfig
+from .training.config import TrainConfig
 
 
 def _cmd_orca(args: argparse.Namespace) -> int:
@@ -29,7 +30,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     from crowd_sim_node.metrics import format_table
 
     from .evaluate import evaluate
-    from .policies import make_policy
+    from .methods import make_policy
 
     import torch
 
@@ -68,7 +69,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
 def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_seed: bool = False) -> None:
     """Table I/II rows (mean +- std over seeds, the paper's row beside) of a sweep-like manifest; with
     ``per_seed`` each seed's own row after them (seed, model, metrics)."""
-    from .sweep import seed_rows, sweep_rows
+    from .training.sweep import seed_rows, sweep_rows
 
     cols = [("Success", "success", 3), ("Collision", "collision", 3), ("Timeout", "timeout", 3),
             ("Nav. Time(s)", "nav_time", 2), ("Disc. Rate", "disc_rate", 3), ("Avg. Return", "avg_return", 3),
@@ -105,7 +106,7 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_se
 
 def _cmd_seed_tables(args: argparse.Namespace) -> int:
     """Table I/II over seeds from sweep folders and/or result files, merged (each seed once)."""
-    from .sweep import load_manifest, manifest_from_results, merge_manifests
+    from .training.sweep import load_manifest, manifest_from_results, merge_manifests
 
     sources = [(f"sweep {folder}", load_manifest(folder, archive_ok=True)) for folder in args.sweep or []]
     if args.results:
@@ -117,7 +118,7 @@ def _cmd_seed_tables(args: argparse.Namespace) -> int:
 
 
 def _cmd_archive(args: argparse.Namespace) -> int:
-    from .sweep import archive_sweep
+    from .training.sweep import archive_sweep
 
     written = archive_sweep(args.sweep, args.to)
     for folder in written:
@@ -136,7 +137,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
     from crowd_sim_node.metrics import format_table
 
     from .evaluate import evaluate
-    from .policies import make_policy
+    from .methods import make_policy
 
     torch.set_num_threads(1)
     cfg = sim_config_with(args.scenario, args.sim, "--sim")
@@ -149,7 +150,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
         raise ValueError(f"--model is the checkpoint of one learned policy; --policies lists {learned}")
     if args.policies is None:
         # The default list: every method of the paper's table that has a shipped model here, said out loud.
-        from .sgdqn import shipped_model
+        from .common.checkpoint import shipped_model
 
         missing = []
         for n in learned:
@@ -182,7 +183,7 @@ def _cmd_table(args: argparse.Namespace) -> int:
 
 
 def _cmd_train(args: argparse.Namespace) -> int:
-    from .train import main_train
+    from .training.train import main_train
 
     overrides = {}
     if args.parallel_envs is not None:
@@ -206,7 +207,7 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    from .sweep import SweepSpec, run_sweep
+    from .training.sweep import SweepSpec, run_sweep
 
     spec = SweepSpec(policies=tuple(args.policies), scenarios=tuple(args.scenarios), seeds=tuple(args.seeds),
                      episodes=args.episodes, test_cases=args.test_cases, select_val_cases=args.select_val_cases,
@@ -265,7 +266,7 @@ def _cmd_select(args: argparse.Namespace) -> int:
 
     from crowd_sim_node.metrics import format_table
 
-    from .selection import select_checkpoint
+    from .training.selection import select_checkpoint
 
     torch.set_num_threads(args.threads)
     winner, candidates = select_checkpoint(args.run, val_cases=args.val_cases, top=args.top,
@@ -303,7 +304,7 @@ def _parse_overrides(items: list[str]) -> dict:
 
     from crowd_sim_node.config import typed_setting
 
-    from .settings import RENAMED_SETTINGS
+    from .common.settings import RENAMED_SETTINGS
 
     fields = {f.name for f in dataclasses.fields(TrainConfig)}
     out: dict = {}
@@ -427,7 +428,7 @@ def _add_train_parser(sub) -> None:
     p.add_argument("--from-bags", default=None, metavar="DIR",
                    help="prefill the replay memory (Q and environment model) with the episodes recorded in DIR")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="override any training hyperparameter (sg_dqn_nav.train.TrainConfig), e.g. "
+                   help="override any training hyperparameter (sg_dqn_nav.training.config.TrainConfig), e.g. "
                         "--set terminal_transitions=false --set epsilon_decay_episodes=5000; repeatable")
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
     p.set_defaults(func=_cmd_train)

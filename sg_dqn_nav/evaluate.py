@@ -11,7 +11,7 @@ from crowd_sim_node.crowd_file import CrowdSpec
 from crowd_sim_node.env import BatchCrowdSim, CrowdSim, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics
 
-from .policy import Policy
+from .common.policy import Policy
 
 
 def run_episode(sim: CrowdSim, policy: Policy, phase: str, case_id: int,

@@ -121,6 +121,8 @@ class CrowdNavEnv(gymnasium.Env):
     def render(self):
         if self.render_mode != "rgb_array" or self._world is None:
             return None
+        from .tools.render import render_scene
+
         return render_scene(self._world, self.sim.human_goals, np.array(self._trail), self.cfg,
                             f"{self._phase} case {self._case}, t = {self.sim.time:.2f} s")
 
@@ -130,54 +132,6 @@ class CrowdNavEnv(gymnasium.Env):
         if self.frame == "goal":
             robot, humans = to_goal_frame(robot, humans)
         return {"robot": np.asarray(robot, np.float64), "humans": np.asarray(humans, np.float64)}
-
-
-def render_scene(world: Observation, human_goals: np.ndarray | None, trail: np.ndarray, cfg: SimConfig,
-                 title: str, size_px: int = 480, attention: np.ndarray | None = None) -> np.ndarray:
-    """The scene as an (H, W, 3) uint8 image: robot (yellow) and humans with their radii, the robot's goal,
-    everyone's trail so far. ``trail``: (T, 2 + 2N) robot and human positions per step, m. ``attention``:
-    (N,) weights of the robot's attention on each human (SG-DQN), drawn as the humans' fill colour with a
-    colour bar."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig = plt.figure(figsize=(size_px / 80, size_px / 80), dpi=80)
-    with_bar = attention is not None and len(attention) > 0
-    ax = fig.add_axes([0.1, 0.08, 0.7, 0.8] if with_bar else [0.1, 0.08, 0.86, 0.84])
-    lim = max(cfg.circle_radius + 1.5, cfg.square_width / 2 + 1.0)
-    ax.set_xlim(-lim, lim)
-    ax.set_ylim(-lim, lim)
-    ax.set_aspect("equal")
-    n = world.humans.shape[0]
-    colors = plt.cm.tab10(np.arange(max(n, 1)) % 10)
-    if len(trail) > 1:
-        ax.plot(trail[:, 0], trail[:, 1], color="goldenrod", lw=1)
-        for i in range(n):
-            ax.plot(trail[:, 2 + 2 * i], trail[:, 3 + 2 * i], color=colors[i], lw=0.8, alpha=0.6)
-    cmap = plt.cm.Reds
-    for i, (x, y, _, _, r) in enumerate(world.humans):
-        if attention is not None:
-            ax.add_patch(plt.Circle((x, y), r, color=cmap(float(attention[i]) / max(float(attention.max()), 1e-9)),
-                                    ec=colors[i], lw=1.5))
-        else:
-            ax.add_patch(plt.Circle((x, y), r, fill=False, color=colors[i], lw=1.5))
-        if human_goals is not None:
-            ax.plot(*human_goals[i], marker="x", color=colors[i], ms=4, alpha=0.5)
-    if with_bar:
-        sm = plt.cm.ScalarMappable(cmap=cmap, norm=plt.Normalize(0.0, max(float(attention.max()), 1e-9)))
-        fig.colorbar(sm, cax=fig.add_axes([0.83, 0.08, 0.03, 0.8]), label="attention weight")
-    rx, ry, _, _, rr, gx, gy = world.robot[:7]
-    ax.add_patch(plt.Circle((rx, ry), rr, color="gold", zorder=3))
-    ax.plot(gx, gy, marker="*", color="red", ms=14, zorder=3)
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("x (m)")
-    ax.set_ylabel("y (m)")
-    fig.canvas.draw()
-    image = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
-    plt.close(fig)
-    return image
 
 
 class CrowdNavVectorEnv(gymnasium.vector.VectorEnv):

@@ -274,7 +274,8 @@ def test_bags_rebuild_the_simulator_transitions(run):
 
 def test_training_prefilled_from_bags(run, tmp_path):
     from sg_dqn_nav.ros.bag_training import prefill_from_bags
-    from sg_dqn_nav.train import ReplayMemory, TrainConfig, train
+    from sg_dqn_nav.training.train import ReplayMemory, train
+    from sg_dqn_nav.training.config import TrainConfig
 
     out, bags, records = run
     memory = ReplayMemory(1000, 5)

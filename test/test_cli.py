@@ -127,7 +127,8 @@ def test_flags_come_from_the_settings_classes(monkeypatch):
 
     from sg_dqn_nav import cli
     from sg_dqn_nav.schema import field_docs
-    from sg_dqn_nav.settings import PlannerConfig, TrainConfig
+    from sg_dqn_nav.common.settings import PlannerConfig
+    from sg_dqn_nav.training.config import TrainConfig
 
     parser = cli.build_parser()
     assert parser.parse_args(["evaluate", "--policy", "orca"]).planning_width is None  # make_policy's default
@@ -158,8 +159,8 @@ def test_flags_come_from_the_settings_classes(monkeypatch):
 
 def test_value_baselines_refuse_planning_flags_and_sg_dqn_takes_the_planner_default():
     from crowd_sim_node.config import SimConfig
-    from sg_dqn_nav.policies import make_policy
-    from sg_dqn_nav.settings import PlannerConfig
+    from sg_dqn_nav.methods import make_policy
+    from sg_dqn_nav.common.settings import PlannerConfig
 
     cfg = SimConfig.for_scenario("simple")
     assert make_policy("sg_dqn", cfg).planner.cfg.width == PlannerConfig.width

@@ -12,7 +12,7 @@ from crowd_sim_node.crowd_file import load_crowd_file, parse_crowds
 from crowd_sim_node.env import CrowdSim
 from crowd_sim_node.reference_data import require_reference_dir
 from sg_dqn_nav.evaluate import evaluate, run_crowd_episode, run_episode
-from sg_dqn_nav.orca_policy import OrcaPolicy
+from sg_dqn_nav.methods.orca import OrcaPolicy
 
 REPO = Path(__file__).resolve().parents[1]
 SIMPLE = SimConfig.for_scenario("simple")

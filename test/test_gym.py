@@ -11,7 +11,7 @@ from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim
 from crowd_sim_node.frames import to_goal_frame
 from sg_dqn_nav.evaluate import run_episode
-from sg_dqn_nav.policies import make_policy
+from sg_dqn_nav.methods import make_policy
 
 SIMPLE = SimConfig.for_scenario("simple")
 # positions are unbounded: the infinite Box bounds are intended (the checker only warns)
@@ -58,8 +58,8 @@ def test_discrete_actions_are_the_learned_policies_action_table(input_frame, tmp
     if input_frame == "goal":
         policy = make_policy("sg_dqn", SIMPLE)
     else:
-        from sg_dqn_nav.learners import make_learner
-        from sg_dqn_nav.train import TrainConfig
+        from sg_dqn_nav.methods import make_learner
+        from sg_dqn_nav.training.config import TrainConfig
 
         model = make_learner("sg_dqn", TrainConfig(input_frame="reference"), SIMPLE, [3]).save_seed_checkpoint(
             0, tmp_path / "reference.pt", SIMPLE, {})

@@ -11,12 +11,14 @@ from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim
 from crowd_sim_node.frames import action_table, to_goal_frame, translated_no_rotation
 from crowd_sim_node.reward import compute_reward
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig
-from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner
-from sg_dqn_nav.policies import make_policy
-from sg_dqn_nav.sgdqn import read_checkpoint
-from sg_dqn_nav.train import ReplayMemory, TrainConfig, train
-from sg_dqn_nav.value_baselines import translated_inputs
+from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel, ModelConfig
+from sg_dqn_nav.common.settings import PlannerConfig
+from sg_dqn_nav.methods.sg_dqn.planner import RolloutPlanner
+from sg_dqn_nav.methods import make_policy
+from sg_dqn_nav.common.checkpoint import read_checkpoint
+from sg_dqn_nav.training.train import ReplayMemory, train
+from sg_dqn_nav.training.config import TrainConfig
+from sg_dqn_nav.methods.mp_rgl import translated_inputs
 
 torch.set_num_threads(1)
 SIM = SimConfig.for_scenario("simple")
@@ -147,7 +149,7 @@ def _rigid(robot: np.ndarray, humans: np.ndarray, phi: float, shift: np.ndarray)
 def _policy(policy: str, input_frame: str, tmp_path):
     if policy == "orca":
         return make_policy("orca", SIM)
-    from sg_dqn_nav.learners import make_learner
+    from sg_dqn_nav.methods import make_learner
 
     cfg = TrainConfig(policy=policy, input_frame=input_frame, planning_depth=0 if policy == "dueling_dqn" else 1)
     path = make_learner(policy, cfg, SIM, [11]).save_seed_checkpoint(0, tmp_path / f"{policy}.pt", SIM,
@@ -189,7 +191,7 @@ def test_a_rotated_and_shifted_scene_gives_the_rotated_commands(policy, input_fr
 
 def test_the_episode_frame_is_the_identity_in_the_benchmark_and_follows_a_new_goal():
     from crowd_sim_node.frames import EpisodeFrame
-    from sg_dqn_nav.policy import EpisodeFrameTracker
+    from sg_dqn_nav.common.policy import EpisodeFrameTracker
 
     robot, humans = world_state(np.random.default_rng(9))
     frame = EpisodeFrame((0.0, -4.0), (0.0, 4.0))

@@ -13,12 +13,15 @@ from torch.nn import functional as F
 
 from crowd_sim_node.config import RewardConfig, SimConfig
 from crowd_sim_node.frames import action_table
-from sg_dqn_nav.learners import SGDQNLearner, td_target
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, ModelConfig, stack_seeds, unstack_seed
-from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner, planner_terminal_mask
-from sg_dqn_nav.settings import Q_NETWORK_FORMS
-from sg_dqn_nav.sgdqn import load_checkpoint
-from sg_dqn_nav.train import ReplayMemory, TrainConfig, train
+from sg_dqn_nav.methods.sg_dqn.learner import SGDQNLearner, td_target
+from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel, ModelConfig
+from sg_dqn_nav.common.layers import stack_seeds, unstack_seed
+from sg_dqn_nav.common.settings import PlannerConfig
+from sg_dqn_nav.methods.sg_dqn.planner import RolloutPlanner, planner_terminal_mask
+from sg_dqn_nav.common.settings import Q_NETWORK_FORMS
+from sg_dqn_nav.methods.sg_dqn.policy import load_checkpoint
+from sg_dqn_nav.training.train import ReplayMemory, train
+from sg_dqn_nav.training.config import TrainConfig
 
 torch.set_num_threads(1)
 REFERENCE_FORMS = {name: choices[1] for name, choices in Q_NETWORK_FORMS.items()}

@@ -12,7 +12,7 @@ import torch
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import CrowdSim
 from sg_dqn_nav.evaluate import evaluate, run_episode
-from sg_dqn_nav.policies import make_policy
+from sg_dqn_nav.methods import make_policy
 
 _SPEC = importlib.util.spec_from_file_location(
     "path_stats", Path(__file__).resolve().parents[1] / "benchmarks" / "path_stats.py")

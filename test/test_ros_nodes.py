@@ -16,7 +16,7 @@ from sg_dqn_nav.ros.sim_node import PARAMS as SIM_PARAMS, CrowdSimNode  # noqa: 
 from msg_adapters import (StepReport, from_diagnostic_array, odometry_to_robot, pointcloud_to_humans,  # noqa: E402
                           time_to_ns, twist_to_velocity)
 from msg_adapters import topics as T  # noqa: E402
-from sg_dqn_nav.policies import make_policy  # noqa: E402
+from sg_dqn_nav.methods import make_policy  # noqa: E402
 from sg_dqn_nav.ros.planner_node import PARAMS as PLANNER_PARAMS, PlannerNode  # noqa: E402
 from sg_dqn_nav.ros.player_node import PARAMS as PLAYER_PARAMS  # noqa: E402
 from sg_dqn_nav.ros.recorder_node import PARAMS as RECORDER_PARAMS  # noqa: E402
@@ -73,8 +73,8 @@ def test_planner_answers_a_state_with_the_policy_command(context):
 
 @pytest.mark.parametrize("policy", ["lm_sarl", "mp_rgl"])
 def test_planner_runs_the_value_baselines_from_their_checkpoints(context, tmp_path, policy):
-    from sg_dqn_nav.learners import make_learner
-    from sg_dqn_nav.train import TrainConfig
+    from sg_dqn_nav.methods import make_learner
+    from sg_dqn_nav.training.config import TrainConfig
 
     sim = SimConfig.for_scenario("simple")
     model = make_learner(policy, TrainConfig(policy=policy), sim, [5]).save_seed_checkpoint(
@@ -307,7 +307,7 @@ def test_config_files_are_generated_from_the_settings_classes(node):
 
 
 def test_node_parameters_come_from_the_settings_classes():
-    from sg_dqn_nav.planner import PlannerConfig
+    from sg_dqn_nav.common.settings import PlannerConfig
     from sg_dqn_nav.ros.planner_node import PlannerNodeSettings
     from sg_dqn_nav.schema import field_docs
 
@@ -494,8 +494,8 @@ def test_the_planner_decides_in_the_episode_frame_of_its_goal(context, tmp_path)
     """A model with the reference code's world-axes input, on a robot whose goal lies in another direction and
     place: the planner turns the world once when the goal arrives (from the robot's position then), so its command
     is the benchmark scene's command turned with the scene."""
-    from sg_dqn_nav.learners import make_learner
-    from sg_dqn_nav.train import TrainConfig
+    from sg_dqn_nav.methods import make_learner
+    from sg_dqn_nav.training.config import TrainConfig
 
     sim = SimConfig.for_scenario("simple")
     model = make_learner("sg_dqn", TrainConfig(input_frame="reference"), sim, [5]).save_seed_checkpoint(

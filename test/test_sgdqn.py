@@ -14,24 +14,23 @@ from torch import nn
 
 from crowd_sim_node.config import RewardConfig, SimConfig
 from crowd_sim_node.frames import action_table, to_goal_frame
-from sg_dqn_nav.learners import SeedAdam, model_loss, td_loss
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel, stack_seeds
-from sg_dqn_nav.planner import PlannerConfig, RolloutPlanner
-from sg_dqn_nav.selection import select_checkpoint, validate_checkpoint
-from sg_dqn_nav.sgdqn import SGDQNPolicy, load_checkpoint, save_checkpoint
-from sg_dqn_nav.train import ReplayMemory, TrainConfig, train
+from sg_dqn_nav.common.optim import SeedAdam
+from sg_dqn_nav.common.learner import model_loss
+from sg_dqn_nav.methods.sg_dqn.learner import td_loss
+from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel
+from sg_dqn_nav.common.layers import stack_seeds
+from sg_dqn_nav.common.settings import PlannerConfig
+from sg_dqn_nav.methods.sg_dqn.planner import RolloutPlanner
+from sg_dqn_nav.training.selection import select_checkpoint, validate_checkpoint
+from sg_dqn_nav.methods.sg_dqn.policy import Checkpoint, SGDQNPolicy, load_checkpoint, save_checkpoint
+from sg_dqn_nav.training.train import ReplayMemory, train
+from sg_dqn_nav.training.config import TrainConfig
+
+from scenes import random_world_state
 
 torch.set_num_threads(1)
 ACTIONS = torch.as_tensor(action_table(), dtype=torch.float32)
 GAMMA = 0.9 ** 0.25
-
-
-def random_world_state(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-    robot = np.array([rng.uniform(-2, 2), rng.uniform(-4, 0), rng.uniform(-1, 1), rng.uniform(-1, 1), 0.3,
-                      rng.uniform(-2, 2), rng.uniform(2, 4), 1.0, math.pi / 2])
-    humans = np.column_stack([rng.uniform(-4, 4, n), rng.uniform(-4, 4, n), rng.uniform(-1, 1, n),
-                              rng.uniform(-1, 1, n), np.full(n, 0.3)])
-    return robot, humans
 
 
 def as_batch(robot, humans):
@@ -88,7 +87,7 @@ def test_goal_frame_makes_q_invariant_to_rotating_the_scene(nets):
     rng = np.random.default_rng(3)
     robot, humans = random_world_state(rng, 5)
     policy = SGDQNPolicy.__new__(SGDQNPolicy)  # a policy over the untrained nets
-    ck = type("Ck", (), {"q_net": q_net, "env_model": env_model, "sim_config": SimConfig()})
+    ck = Checkpoint(q_net, env_model, SimConfig(), q_net.cfg, {})
     SGDQNPolicy.__init__(policy, ck, depth=1, width=10)
     q0 = q_net(*as_batch(robot, humans))
     v0 = policy.predict(robot, humans)
@@ -113,7 +112,7 @@ def test_traced_predict_chooses_what_the_eager_planner_chooses(nets, depth):
     """predict() runs a TorchScript trace per crowd-size bucket, the crowd padded with masked humans (N = 5
     and 10 unpadded, N > 50 eagerly); it must decide exactly as the eager planner on the unpadded crowd."""
     q_net, env_model = nets
-    ck = type("Ck", (), {"q_net": q_net, "env_model": env_model, "sim_config": SimConfig()})
+    ck = Checkpoint(q_net, env_model, SimConfig(), q_net.cfg, {})
     policy = SGDQNPolicy(ck, depth=depth, width=10)
     eager = RolloutPlanner(q_net, env_model, ACTIONS, RewardConfig(), PlannerConfig(depth=depth, width=10))
     rng = np.random.default_rng(depth)
@@ -424,7 +423,7 @@ def test_checkpoint_round_trip_and_refusals(tmp_path: Path, nets):
 
 def test_policy_rejects_bad_state(nets):
     q_net, env_model = nets
-    ck = type("Ck", (), {"q_net": q_net, "env_model": env_model, "sim_config": SimConfig()})
+    ck = Checkpoint(q_net, env_model, SimConfig(), q_net.cfg, {})
     policy = SGDQNPolicy(ck)
     robot, humans = random_world_state(np.random.default_rng(1), 3)
     with pytest.raises(ValueError, match="shape"):

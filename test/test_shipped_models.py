@@ -9,14 +9,14 @@ import torch
 
 from crowd_sim_node.config import SimConfig
 from sg_dqn_nav.evaluate import evaluate
-from sg_dqn_nav.policies import make_policy
-from sg_dqn_nav.sgdqn import shipped_model
+from sg_dqn_nav.methods import make_policy
+from sg_dqn_nav.common.checkpoint import shipped_model
 
 torch.set_num_threads(1)
 
 
-from sg_dqn_nav.names import LEARNED_POLICIES  # noqa: E402
-from sg_dqn_nav.sgdqn import MODELS_DIR, read_checkpoint  # noqa: E402
+from sg_dqn_nav.common.registry import LEARNED_POLICIES  # noqa: E402
+from sg_dqn_nav.common.checkpoint import MODELS_DIR, read_checkpoint  # noqa: E402
 
 #: Every model file that ships: (policy, scenario). SG-DQN's two must be there; the baselines' are checked
 #: when present (docs/results.md says which ship).

@@ -54,7 +54,7 @@ def test_a_tiny_sweep_trains_evaluates_and_writes_the_manifest(tiny_sweep):
 def test_a_worker_with_dasks_malloc_setting_is_named_in_the_log(tiny_sweep, monkeypatch):
     """The local cluster's workers train without MALLOC_TRIM_THRESHOLD_ (no note in the tiny sweep's log); a
     group trained where it is set (an external cluster's worker) gets a note saying what it cost."""
-    from sg_dqn_nav.sweep import slow_worker_note
+    from sg_dqn_nav.training.sweep import slow_worker_note
 
     out, proc = tiny_sweep
     marker = json.loads((out / "sg_dqn_simple" / "train_done.json").read_text())
@@ -140,7 +140,7 @@ def test_an_unreachable_scheduler_fails_cleanly(tmp_path):
 def test_the_local_cluster_listens_on_loopback_only():
     import psutil
 
-    from sg_dqn_nav.sweep import connect
+    from sg_dqn_nav.training.sweep import connect
 
     client, cluster = connect(None, 2)
     try:
@@ -166,8 +166,8 @@ def test_an_interrupted_group_resumes_exactly_inside_the_sweep(tmp_path):
 
     import torch
 
-    from sg_dqn_nav.sweep import SweepSpec, group_dir, train_group_task
-    from sg_dqn_nav.train import train_seeds
+    from sg_dqn_nav.training.sweep import SweepSpec, group_dir, train_group_task
+    from sg_dqn_nav.training.train import train_seeds
 
     overrides = (("batch_size", 16), ("parallel_envs", 2), ("replay_capacity", 500), ("target_update_episodes", 2),
                  ("updates_per_episode", 2), ("val_cases", 2), ("val_interval", 2))
@@ -321,7 +321,7 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
 
 
 def test_a_first_format_sweep_result_is_read_with_its_folder_naming_policy_and_seed(tmp_path):
-    from sg_dqn_nav.sweep import read_seed_result
+    from sg_dqn_nav.training.sweep import read_seed_result
 
     metrics = dict(success=1.0, collision=0.0, timeout=0.0, nav_time=10.0, disc_rate=0.0, avg_return=6.0,
                    run_time_ms=1.0, cases=5)
@@ -340,7 +340,7 @@ def test_a_first_format_sweep_result_is_read_with_its_folder_naming_policy_and_s
 
 
 def test_merged_tables_list_scenarios_and_methods_in_the_papers_order(tmp_path):
-    from sg_dqn_nav.sweep import manifest_from_results, merge_manifests
+    from sg_dqn_nav.training.sweep import manifest_from_results, merge_manifests
 
     files = [_evaluate_json(tmp_path / "a.json", "sg_dqn", "complex", 0.98, 12.0),
              _evaluate_json(tmp_path / "b.json", "orca", "complex", 0.75, 14.0),
@@ -401,7 +401,7 @@ def test_an_archived_seed_from_before_an_added_setting_counts_with_that_settings
     """A seed archived before ``input_frame`` existed (its config.json lacks the key) was trained in the goal
     frame: a sweep asking for the goal frame takes it, one asking for another frame refuses it; a seed archived
     under the setting's old name ``value_input_frame`` counts as that value of ``input_frame``."""
-    from sg_dqn_nav.sweep import SweepSpec, archived_seed
+    from sg_dqn_nav.training.sweep import SweepSpec, archived_seed
 
     out, _ = tiny_sweep
     dest = tmp_path / "archived"

@@ -10,10 +10,11 @@ import pytest
 import torch
 
 from crowd_sim_node.config import SimConfig
-from sg_dqn_nav.policies import make_policy
-from sg_dqn_nav.selection import select_checkpoint
-from sg_dqn_nav.sgdqn import load_checkpoint
-from sg_dqn_nav.train import TrainConfig, train, train_seeds
+from sg_dqn_nav.methods import make_policy
+from sg_dqn_nav.training.selection import select_checkpoint
+from sg_dqn_nav.methods.sg_dqn.policy import load_checkpoint
+from sg_dqn_nav.training.config import TrainConfig
+from sg_dqn_nav.training.train import train, train_seeds
 
 torch.set_num_threads(1)
 # Six episodes in rounds of two, 25 updates per episode: 150 minibatch updates per seed (the first round's
@@ -142,7 +143,7 @@ def test_a_group_resumes_exactly(tmp_path):
 
 
 def test_a_run_stopped_before_its_first_episode_resumes_exactly_and_validates_episode_0_once(tmp_path, monkeypatch):
-    from sg_dqn_nav.train import SeedGroupTrainer
+    from sg_dqn_nav.training.train import SeedGroupTrainer
 
     cfg = TrainConfig(**dict(SMALL, episodes=3))
     straight = [tmp_path / "straight" / "a", tmp_path / "straight" / "b"]
@@ -178,7 +179,7 @@ def test_dueling_dqn_trains_at_depth_0_through_the_same_trainer(tmp_path):
     assert st["learner"]["optimizer"]["steps"] > 0
     # the environment model is not trained (it stays at its initialisation) ...
     torch.manual_seed(7)
-    from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel
+    from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel
     DuelingQNetwork(), DuelingQNetwork()
     initial_env = EnvironmentModel().state_dict()
     assert all(torch.equal(initial_env[k], v) for k, v in ck.env_model.state_dict().items())

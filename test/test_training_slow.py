@@ -10,9 +10,10 @@ import torch
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.metrics import compute_metrics
 from sg_dqn_nav.evaluate import run_batched_episodes
-from sg_dqn_nav.model import DuelingQNetwork, EnvironmentModel
-from sg_dqn_nav.sgdqn import Checkpoint, SGDQNPolicy, load_checkpoint
-from sg_dqn_nav.train import TrainConfig, train
+from sg_dqn_nav.methods.sg_dqn.networks import DuelingQNetwork, EnvironmentModel
+from sg_dqn_nav.methods.sg_dqn.policy import Checkpoint, SGDQNPolicy, load_checkpoint
+from sg_dqn_nav.training.config import TrainConfig
+from sg_dqn_nav.training.train import train
 
 
 def greedy_val_return(ck: Checkpoint, cases: list[int]) -> float:
@@ -44,7 +45,7 @@ def test_short_training_improves_the_greedy_q_policy(tmp_path: Path):
 def test_short_training_improves_every_baseline(tmp_path: Path, policy: str):
     """A seeded 300-episode run of each baseline through the one trainer beats its own untrained network
     (episode 0's checkpoint) on 30 validation cases, with the decision `evaluate` uses."""
-    from sg_dqn_nav.selection import validate_checkpoint
+    from sg_dqn_nav.training.selection import validate_checkpoint
 
     cfg = TrainConfig(policy=policy, episodes=300, val_interval=300, target_update_episodes=100, val_cases=10,
                       seed=7, planning_depth=0 if policy == "dueling_dqn" else 1)

@@ -12,32 +12,19 @@ import torch
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.frames import action_table, to_goal_frame
 from crowd_sim_node.reward import compute_reward
-from sg_dqn_nav.learners import make_learner
-from sg_dqn_nav.names import LEARNED_POLICIES, VALUE_POLICIES
-from sg_dqn_nav.policies import make_policy
-from sg_dqn_nav.train import TrainConfig
-from sg_dqn_nav.value_baselines import (
-    LMSARLValue,
-    MPRGLPredictor,
-    MPRGLValue,
-    ValueModelConfig,
-    constant_velocity,
-    load_value_checkpoint,
-    local_map,
-    make_lookahead,
-    translated_inputs,
-)
+from sg_dqn_nav.methods import make_learner
+from sg_dqn_nav.common.registry import LEARNED_POLICIES, VALUE_POLICIES
+from sg_dqn_nav.methods import make_policy
+from sg_dqn_nav.training.config import TrainConfig
+from sg_dqn_nav.methods.lm_sarl import LMSARLValue, local_map
+from sg_dqn_nav.methods.mp_rgl import MPRGLPredictor, MPRGLValue, translated_inputs
+from sg_dqn_nav.methods.value_lookahead import (ValueModelConfig, constant_velocity, load_value_checkpoint,
+                                                make_lookahead)
+
+from scenes import random_world_state
 
 torch.set_num_threads(1)
 SIM = SimConfig.for_scenario("simple")
-
-
-def random_world_state(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
-    robot = np.array([rng.uniform(-2, 2), rng.uniform(-4, 0), rng.uniform(-1, 1), rng.uniform(-1, 1), 0.3,
-                      rng.uniform(-2, 2), rng.uniform(2, 4), 1.0, math.pi / 2])
-    humans = np.column_stack([rng.uniform(-4, 4, n), rng.uniform(-4, 4, n), rng.uniform(-1, 1, n),
-                              rng.uniform(-1, 1, n), np.full(n, 0.3)])
-    return robot, humans
 
 
 @pytest.fixture(scope="module")
@@ -99,9 +86,8 @@ def test_a_checkpoint_round_trips_and_other_policies_refuse_it(policy, checkpoin
     robot, humans = random_world_state(np.random.default_rng(0), 5)
     assert np.array_equal(net.predict(robot, humans), again.predict(robot, humans))
     assert net.name == policy
-    refusing = [p for p in LEARNED_POLICIES if p != policy and not {p, policy} <= {"sg_dqn", "dueling_dqn"}]
-    for other in refusing:
-        with pytest.raises(ValueError, match=f"trained as '{policy}'|trained as dueling_dqn"):
+    for other in (p for p in LEARNED_POLICIES if p != policy):
+        with pytest.raises(ValueError, match=f"trained as '{policy}'"):
             make_policy(other, SIM, checkpoints[policy])
     with pytest.raises(ValueError, match="scenario"):
         make_policy(policy, SimConfig.for_scenario("complex"), checkpoints[policy])
@@ -118,7 +104,8 @@ def test_value_checkpoints_hold_the_networks_they_were_saved_with(checkpoints):
 
 
 def test_the_rgl_value_projection_is_an_option_and_older_checkpoints_load_without_it(tmp_path):
-    from sg_dqn_nav.value_baselines import RGLGraph, save_value_checkpoint
+    from sg_dqn_nav.methods.mp_rgl import RGLGraph
+    from sg_dqn_nav.methods.value_lookahead import save_value_checkpoint
 
     with_projection = ValueModelConfig(policy="mp_rgl")
     assert with_projection.rgl_value_projection  # the default: the SG-DQN code of the paper's release
@@ -150,7 +137,7 @@ def test_the_rgl_value_projection_is_an_option_and_older_checkpoints_load_withou
     assert old.model_config.rgl_value_projection is False and old.value_net.graph.w_v is None
     new = load_value_checkpoint(save_value_checkpoint(tmp_path / "new.pt", MPRGLValue(), MPRGLPredictor(), SIM))
     assert new.model_config.rgl_value_projection and new.predictor.graph.w_v is not None
-    from sg_dqn_nav.sgdqn import shipped_model
+    from sg_dqn_nav.common.checkpoint import shipped_model
 
     # the shipped models are seeds of the six-seed sweeps (since 2026-12-22), trained with it: their checkpoints
     # say so and load the projection (the earlier seed-7 models, written before the option, loaded without it)
@@ -218,7 +205,7 @@ def test_one_step_lookahead_equals_a_brute_force_loop_over_the_81_actions(policy
 
 @pytest.mark.parametrize("policy", VALUE_POLICIES)
 def test_a_value_learner_trains_through_the_one_trainer_and_resumes_exactly(policy, tmp_path):
-    from sg_dqn_nav.train import train
+    from sg_dqn_nav.training.train import train
 
     # the split point (episode 2) is a target copy and a validation point, as a real interruption resumes from
     cfg = TrainConfig(policy=policy, episodes=4, val_interval=2, target_update_episodes=2, val_cases=2, batch_size=20,
@@ -242,7 +229,7 @@ def test_a_value_learner_trains_through_the_one_trainer_and_resumes_exactly(poli
     for key, value in a.value_net.state_dict().items():
         assert torch.equal(value, b.value_net.state_dict()[key]), key
     # `select` re-validates a value baseline's checkpoints with its own lookahead
-    from sg_dqn_nav.selection import select_checkpoint
+    from sg_dqn_nav.training.selection import select_checkpoint
 
     winner, candidates = select_checkpoint(tmp_path / "full", val_cases=3, top=2)
     assert winner in candidates and all(c.val["cases"] == 3 for c in candidates)
@@ -269,7 +256,8 @@ def test_traced_predict_chooses_what_the_eager_lookahead_chooses(policy, checkpo
 def test_batched_validation_decides_in_chunks_as_in_one_call(policy, checkpoints, monkeypatch):
     """`select`'s batched validation splits a lookahead batch into calls of LOOKAHEAD_CANDIDATES_PER_CALL
     (state, action, human) triples: every state must get the action the whole batch in one call gives it."""
-    import sg_dqn_nav.selection as selection
+    import sg_dqn_nav.methods.value_lookahead as value_lookahead
+    import sg_dqn_nav.training.selection as selection
 
     net = make_policy(policy, SIM, checkpoints[policy])
     calls = []
@@ -279,9 +267,9 @@ def test_batched_validation_decides_in_chunks_as_in_one_call(policy, checkpoints
     states = [random_world_state(rng, 10) for _ in range(37)]
     robot, humans = np.stack([s[0] for s in states]), np.stack([s[1] for s in states])
     chunked = selection.make_batch_policy(net.lookahead, net.planning_actions)(robot, humans)
-    per_call = selection.LOOKAHEAD_CANDIDATES_PER_CALL // (81 * 10)
+    per_call = value_lookahead.LOOKAHEAD_CANDIDATES_PER_CALL // (81 * 10)
     assert calls == [per_call] * (37 // per_call) + [37 % per_call]
-    monkeypatch.setattr(selection, "LOOKAHEAD_CANDIDATES_PER_CALL", 10 ** 9)
+    monkeypatch.setattr(value_lookahead, "LOOKAHEAD_CANDIDATES_PER_CALL", 10 ** 9)
     whole = selection.make_batch_policy(net.lookahead, net.planning_actions)(robot, humans)
     assert calls[-1] == 37
     np.testing.assert_array_equal(chunked, whole)
@@ -291,7 +279,7 @@ def test_batched_validation_decides_in_chunks_as_in_one_call(policy, checkpoints
 def test_a_seed_stack_computes_each_seed_as_its_own_network(net_class):
     """Three seeds' networks stacked (as `train --seeds` trains them) give, per seed, what that seed's plain
     network gives on the same states, to float rounding."""
-    from sg_dqn_nav.model import unstack_seed
+    from sg_dqn_nav.common.layers import unstack_seed
 
     cfg = ValueModelConfig(policy="lm_sarl" if net_class is LMSARLValue else "mp_rgl")
     torch.manual_seed(3)
@@ -337,11 +325,11 @@ def test_a_translated_mp_rgl_value_sees_world_axes_and_its_checkpoint_keeps_the_
     """input_frame='translated' (an MP-RGL diagnostic) feeds the value graph world axes: V changes with a
     rotation of the scene where the goal-frame V does not; the option travels in the checkpoint, the traced
     predict() decides as the eager lookahead, and the other policies and bad names are refused."""
-    with pytest.raises(ValueError, match="mp_rgl only"):
+    with pytest.raises(ValueError, match="not available to lm_sarl"):
         TrainConfig(policy="lm_sarl", input_frame="translated")
     with pytest.raises(ValueError, match="input_frame must be one of"):
         TrainConfig(policy="mp_rgl", input_frame="world")
-    with pytest.raises(ValueError, match="MP-RGL diagnostic"):
+    with pytest.raises(ValueError, match="not available to lm_sarl"):
         ValueModelConfig(policy="lm_sarl", input_frame="translated")
     learner = make_learner("mp_rgl", TrainConfig(policy="mp_rgl", input_frame="translated"), SIM, [3])
     path = learner.save_seed_checkpoint(0, tmp_path / "translated.pt", SIM, {})

@@ -107,7 +107,7 @@ def transitions_from_bags(folder: str | Path, sim_cfg: SimConfig, input_frame: s
 
 
 def prefill_from_bags(folder: str | Path, sim_cfg: SimConfig, terminal_transitions: bool):
-    """A ``prefill(memory)`` callable for :func:`sg_dqn_nav.train.train_seeds`: every seed's replay memory
+    """A ``prefill(memory)`` callable for :func:`sg_dqn_nav.training.train.train_seeds`: every seed's replay memory
     receives the same recorded transitions."""
     def prefill(memory) -> None:
         tr = transitions_from_bags(folder, sim_cfg, memory.input_frame)

@@ -26,8 +26,8 @@ from pathlib import Path
 
 from crowd_sim_node.config import SCENARIOS
 
-from ..names import POLICY_NAMES
-from ..settings import PlannerConfig
+from ..common.registry import POLICY_NAMES
+from ..common.settings import PlannerConfig
 from .executables import find_executable, package_prefix
 
 CHILDREN = ("recorder", "planner", "crowd_sim")
@@ -175,7 +175,7 @@ def run(args: argparse.Namespace) -> int:
 def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interrupted: bool) -> int:
     """Metrics table from the bags, optional in-process comparison, figure; returns the exit code."""
     from .bags import bag_metrics, find_bags, format_report, read_bag
-    from .figure import trajectory_figure
+    from ..tools.figures import trajectory_figure
 
     try:
         groups = bag_metrics(bags)

@@ -1,4 +1,4 @@
-"""``planner``: a :class:`~sg_dqn_nav.policy.Policy` (SG-DQN, dueling DQN or ORCA) as a ROS 2 node.
+"""``planner``: a :class:`~sg_dqn_nav.common.policy.Policy` (any registered method) as a ROS 2 node.
 
 Subscribes (QoS profiles from :mod:`msg_adapters.topics`):
 
@@ -61,9 +61,9 @@ from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans
 from msg_adapters import topics as T
 from msg_adapters.cdr import odometry_from_cdr, pointcloud_from_cdr
 
-from ..names import POLICY_NAMES
-from ..policies import make_policy
-from ..planner import PlannerConfig
+from ..common.registry import POLICY_NAMES, method
+from ..common.settings import PlannerConfig
+from ..methods import make_policy
 from ..schema import require_non_negative, require_one_of, require_positive
 from .params import declare_params_or_destroy, params_from
 from .spin import run_node
@@ -131,12 +131,12 @@ class PolicyUnavailable(RuntimeError):
 
 def build_policy(name: str, scenario: str, model: str, planning_depth: int, planning_width: int,
                  robot_radius: float, v_pref: float):
-    """:func:`sg_dqn_nav.policies.make_policy` with the node's parameters (planning arguments are
+    """:func:`sg_dqn_nav.methods.make_policy` with the node's parameters (planning arguments are
     passed only if this build's ``make_policy`` takes them)."""
     cfg = SimConfig.for_scenario(scenario, robot_radius=robot_radius, robot_v_pref=v_pref)
     accepted = inspect.signature(make_policy).parameters
     kwargs = {}
-    if name != "orca":
+    if method(name).learned:
         if "planning_depth" in accepted:
             kwargs["planning_depth"] = None if planning_depth < 0 else planning_depth
         if "planning_width" in accepted:
@@ -157,7 +157,7 @@ class PlannerNode(Node):
         self.warm_buckets: list[int] = []
         """Crowd-size buckets whose decision was prebuilt at start-up (learned policies)."""
         try:
-            if p.policy != "orca":
+            if method(p.policy).learned:
                 import torch
 
                 torch.set_num_threads(p.threads)

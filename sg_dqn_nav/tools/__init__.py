@@ -1,3 +1,4 @@
-"""Drawing and reading what runs leave behind: episode GIFs and PNGs (``render``), the paper's figures (``figures``),
-training curves over seeds (``curves``). Above the learning code, below the CLI. (Still elsewhere: the Gymnasium
-env's ``render_scene``, a training run's own ``plot_training_curves`` and a bag's trajectory figure in the ROS wing.)"""
+"""Drawing and reading what runs leave behind: episode GIFs and PNGs and the scene image the Gymnasium env renders
+(``render``), the paper's figures and a bag's trajectory figure (``figures``), training curves, per run and over
+seeds (``curves``). Above the methods, below training (which draws its curves) and the ROS wing (which draws its
+bags' episodes through here); the wing turns a bag into frames (``sg_dqn_nav.ros.figure``)."""

@@ -1,7 +1,7 @@
 """The paper's Fig. 4 for every method at once: training curves, mean over seeds.
 
 A training run's ``train_log.csv`` has one row per episode (outcome, time, total reward, average return,
-discomfort, epsilon; ``sg_dqn_nav.train``). Fig. 4 plots, per scenario, "the total reward, average return,
+discomfort, epsilon; ``sg_dqn_nav.training.train``). Fig. 4 plots, per scenario, "the total reward, average return,
 navigation time and discomfort rate per episode, averaged over the last 100 episodes". Here:
 
 - :func:`training_curve` turns a run's episode rows into those 100-episode running means, sampled every 100
@@ -13,7 +13,7 @@ navigation time and discomfort rate per episode, averaged over the last 100 epis
   seeds' minimum and maximum; :func:`plot_comparison` draws one figure per scenario (``sg-dqn-nav curves``).
 
 Navigation time is the mean over the window's successful episodes (NaN in a window without one), as in the
-per-run figure of ``sg_dqn_nav.train.plot_training_curves``.
+per-run figure of :func:`plot_training_curves` (what a training run draws at each validation).
 """
 from __future__ import annotations
 
@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..names import METHOD_LABELS, TABLE_POLICIES
+from ..common.registry import METHOD_LABELS, METHODS, TABLE_POLICIES
 
 #: The columns of ``train_curve.csv``: the episode, how many episodes the window holds, then running means.
 CURVE_COLUMNS = ("episode", "window", "success", "collision", "timeout", "total_reward", "avg_return",
@@ -37,9 +37,8 @@ CURVE_COLUMNS = ("episode", "window", "success", "collision", "timeout", "total_
 FIG4_PANELS = (("total_reward", "total reward"), ("avg_return", "average return"),
                ("nav_time", "navigation time (s)"), ("discomfort", "discomfort rate"))
 
-#: One colour per method, the same in both scenarios' figures.
-METHOD_COLORS = {"orca": "tab:gray", "lm_sarl": "tab:blue", "mp_rgl": "tab:orange", "dueling_dqn": "tab:green",
-                 "sg_dqn": "tab:red"}
+#: One colour per method (its registry row's), the same in both scenarios' figures.
+METHOD_COLORS = {name: m.color for name, m in METHODS.items()}
 
 
 def read_train_log(path: str | Path) -> list[dict]:
@@ -242,3 +241,31 @@ def plot_comparison(runs: list[RunCurve], out: str | Path) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
+
+
+def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
+    """The paper's Fig. 4: 100-episode running means of total reward, average return, navigation
+    time (successful episodes) and discomfort frequency."""
+    if not history:
+        return None
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ep = np.array([h["episode"] for h in history])
+    panels = [("total reward", running_mean([h["total_reward"] for h in history])),
+              ("average return", running_mean([h["avg_return"] for h in history])),
+              ("navigation time (s)", running_nav_time(history)),
+              ("discomfort frequency", running_mean([h["discomfort"] for h in history]))]
+    fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
+    for ax, (title, y) in zip(axes, panels):
+        ax.plot(ep, y)
+        ax.set_title(title)
+        ax.set_xlabel("episode")
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = out / "training_curves.png"
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
+    return path

@@ -9,6 +9,7 @@
 """
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +20,8 @@ from crowd_sim_node.config import SimConfig
 
 def fig5_policies(scenario: str) -> tuple[str, ...]:
     """The paper's methods that can run in ``scenario`` here: ORCA and every learned one with a shipped model."""
-    from ..names import TABLE_POLICIES
-    from ..sgdqn import shipped_model
+    from ..common.checkpoint import shipped_model
+    from ..common.registry import METHODS
 
     def shipped(name: str) -> bool:
         try:
@@ -29,7 +30,7 @@ def fig5_policies(scenario: str) -> tuple[str, ...]:
             return False
         return True
 
-    return tuple(n for n in TABLE_POLICIES if n == "orca" or shipped(n))
+    return tuple(n for n, m in METHODS.items() if not m.learned or shipped(n))
 
 
 def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp_every_s: float = 3.0) -> Path:
@@ -40,7 +41,7 @@ def fig5_trajectories(episodes: dict, scenario: str, case: int, out: Path, stamp
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ..names import METHOD_LABELS
+    from ..common.registry import METHOD_LABELS
 
     cfg = SimConfig.for_scenario(scenario)
     fig, axes = plt.subplots(1, len(episodes), figsize=(5 * len(episodes), 5.8), squeeze=False)
@@ -93,8 +94,7 @@ def fig6_attention(frames, scenario: str, case: int, step: int, out: Path) -> Pa
 
 def training_curves(run: Path, out: Path) -> Path:
     """Fig. 4 from a training run's ``train_log.csv``."""
-    from .curves import read_train_log
-    from ..train import plot_training_curves
+    from .curves import plot_training_curves, read_train_log
 
     made = plot_training_curves(out, read_train_log(Path(run) / "train_log.csv"))
     target = out / f"training_curves_{Path(run).name}.png"
@@ -114,3 +114,62 @@ def make_figures(out: str | Path, scenario: str = "complex", case: int = 3, atte
              fig6_attention(episodes["sg_dqn"], scenario, case, attention_step, out)]
     paths += [training_curves(Path(r), out) for r in runs or []]
     return paths
+
+
+def trajectory_figure(episodes, path: str | Path, max_panels: int = 6, every: int = 8) -> Path:
+    """Save one panel per episode (the first ``max_panels``): robot and human paths, with the agents
+    drawn as discs every ``every`` steps (darker = later), the goal as a red star.
+
+    :param episodes: episodes with trajectories (``robot_xy``, ``humans``, ...: the bag reader's
+        :class:`~sg_dqn_nav.ros.bags.BagEpisode`).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    episodes = [e for e in episodes if len(e.robot_xy)][:max_panels]
+    if not episodes:
+        raise ValueError("no episode with odometry to plot")
+    cols = min(3, len(episodes))
+    rows = math.ceil(len(episodes) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 4.2 * rows), squeeze=False)
+    cmap = plt.get_cmap("tab10")
+    for ax, ep in zip(axes.flat, episodes):
+        robot = ep.robot_xy
+        humans = np.stack(ep.humans) if ep.humans else np.zeros((0, 0, 5))
+        radius = 0.3
+        for t in range(0, len(robot), every):
+            shade = 0.25 + 0.75 * t / max(1, len(robot) - 1)
+            ax.add_patch(Circle(robot[t], radius, fill=False, color="goldenrod", alpha=shade, lw=1))
+            if t < len(humans):
+                for i, h in enumerate(humans[t]):
+                    ax.add_patch(Circle(h[:2], h[4], fill=False, color=cmap(i % 10), alpha=shade, lw=0.8))
+        for i in range(humans.shape[1] if humans.ndim == 3 else 0):
+            ax.plot(humans[:, i, 0], humans[:, i, 1], color=cmap(i % 10), lw=0.8, alpha=0.7)
+        ax.plot(robot[:, 0], robot[:, 1], color="goldenrod", lw=2.2, label="robot")
+        ax.plot(*robot[0], "o", color="goldenrod")
+        if ep.goal is not None:
+            ax.plot(*ep.goal, "*", color="red", ms=14, label="goal")
+        meta = ep.metadata
+        outcome = ep.report.outcome if ep.report else meta.get("outcome", "?")
+        end = f" at {ep.report.time:.2f} s" if ep.report else ""
+        ax.set_title(f"case {meta.get('case_id', '?')}: {outcome}{end}", fontsize=10)
+        ax.set_aspect("equal")
+        ax.set_xlim(-6, 6)
+        ax.set_ylim(-6, 6)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(episodes):]:
+        ax.axis("off")
+    policy = episodes[0].metadata.get("policy", "?")
+    scenario = episodes[0].metadata.get("scenario", "?")
+    fig.suptitle(f"{policy} on {scenario} (from bags)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 import pyrvo
 
-from crowd_sim_node.config import TIME_STEP, OrcaConfig
+from crowd_sim_node.config import TIME_STEP, OrcaConfig, SimConfig
 from crowd_sim_node.orca import preferred_velocity
 
-from .policy import EpisodeFrameTracker, validate_state
+from ..common.policy import EpisodeFrameTracker, validate_state
 
 
 class OrcaPolicy:
@@ -62,3 +62,12 @@ class OrcaPolicy:
             sim.set_agent_pref_velocity(i, (0.0, 0.0))
         sim.do_step()
         return np.array(sim.get_agent_velocity(0).to_tuple(), dtype=np.float64)
+
+
+def make_policy(cfg: SimConfig, model=None, planning_depth: int | None = None, planning_width: int | None = None,
+                terminal_mask: bool | None = None) -> OrcaPolicy:
+    """ORCA with the simulator's time step and RVO2 settings; it learns nothing, so it takes no model (the planning
+    arguments do not apply and are ignored)."""
+    if model:
+        raise ValueError("policy 'orca' takes no --model")
+    return OrcaPolicy(time_step=cfg.time_step, orca=cfg.orca)

@@ -1,15 +1,13 @@
-"""SG-DQN networks: graph attention encoder, dueling Q head, and the environment model.
+"""SG-DQN's networks (the dueling DQN's Q network too): graph attention encoder, dueling Q head, and the environment
+model.
 
 All inputs are in the planning frame of ``ModelConfig.input_frame``
 (:func:`crowd_sim_node.frames.to_planning_frame`: the goal-aligned robot-centric frame by default, the world frame
 for 'reference'), batched with padding: robot (B, 9), humans (B, N, 5), mask (B, N) bool (True = a real human).
 N may be 0. Padded humans change nothing: they are masked out of every attention softmax.
 
-Seed stacks: built with ``seeds=S`` (or :func:`stack_seeds` from S trained networks), every module holds S
-independent parameter sets stacked along a leading dimension (a Linear's weight is (S, out, in)) and takes
-inputs with a leading seed dimension, robot (S, B, 9), humans (S, B, N, 5), mask (S, B, N): one batched
-operator computes all S networks (training several seeds at once). Seed s of a stack is exactly the plain
-network whose parameters are the s-th slices (:func:`unstack_seed`).
+Every module is seed-stackable (``sg_dqn_nav.common.layers``): with ``seeds=S`` the inputs lead with S too, robot
+(S, B, 9), humans (S, B, N, 5), mask (S, B, N).
 """
 from __future__ import annotations
 
@@ -23,14 +21,12 @@ from torch.nn import functional as F
 from crowd_sim_node.env import HUMAN_DIM, ROBOT_DIM
 from crowd_sim_node.frames import N_ACTIONS, translated_no_rotation
 
-from .settings import Q_NETWORK_FORMS, check_choices
+from ...common.layers import ACTIVATIONS, NEG, Linear, matvec, mlp, seed_linear
+from ...common.settings import Q_NETWORK_FORMS, check_choices
 
-_NEG = -1e9
-
-# The form switches (sg_dqn_nav.settings.Q_NETWORK_FORMS, the first choice the default):
-# - activation, of every MLP of the graph encoders, the attention FCN and the environment model head:
-#   'reference_leaky' is the reference code's helper ``mlp``, LeakyReLU with a *negative* slope, -0.2
-#   (x < 0 -> -0.2 x >= 0); the dueling head uses ReLU in both.
+# The form switches (sg_dqn_nav.common.settings.Q_NETWORK_FORMS, the first choice the default):
+# - activation (common.layers.ACTIVATIONS), of every MLP of the graph encoders, the attention FCN and the
+#   environment model head; the dueling head uses ReLU in both.
 # - attention_form: 'paper' (query/key projections, LeakyReLU(0.2) logits, h' = ReLU(sum alpha h)) or 'reference'
 #   (the code's GraphAttentionLayer: an MLP 2E -> 64 -> 1 on [h_i || h_j], the activation after both layers,
 #   h' = sum alpha h with no weight and no nonlinearity).
@@ -39,7 +35,6 @@ _NEG = -1e9
 #   which no comparison within a state sees).
 # - env_model_output: the head predicts the change of each human's state ('residual', next = current + head) or
 #   the next state itself ('absolute', the reference's ``StatePredictor``).
-ACTIVATIONS = {"relu": nn.ReLU, "reference_leaky": functools.partial(nn.LeakyReLU, negative_slope=-0.2)}
 assert tuple(ACTIVATIONS) == Q_NETWORK_FORMS["activation"]
 REFERENCE_ATTENTION_HIDDEN = 64
 """The reference attention MLP's hidden size (``graph_model.GraphAttentionLayer``: [64, 1])."""
@@ -88,68 +83,12 @@ class ModelConfig:
 
     @classmethod
     def for_training(cls, train_cfg) -> "ModelConfig":
-        """The networks a :class:`sg_dqn_nav.settings.TrainConfig` trains (its input frame and form switches)."""
+        """The networks a :class:`sg_dqn_nav.training.config.TrainConfig` trains (its input frame and form switches)."""
         return cls(attention_hidden=train_cfg.attention_hidden, input_frame=train_cfg.input_frame,
                    **{name: getattr(train_cfg, name) for name in Q_NETWORK_FORMS})
 
     def to_dict(self) -> dict:
         return asdict(self)
-
-
-def seed_linear(x: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor | None) -> torch.Tensor:
-    """``F.linear`` for a plain weight (out, in); for a seed stack (S, out, in) with x (S, ..., in), one
-    batched matrix product that applies seed s's weight to x[s]."""
-    if weight.dim() == 2:
-        return F.linear(x, weight, bias)
-    S, out_features = weight.shape[0], weight.shape[1]
-    flat = x.reshape(S, -1, x.shape[-1])
-    if out_features == 1:
-        # A matrix-vector product: BLAS picks another kernel for one seed than for several, which would
-        # make a seed's numbers depend on how many seeds share the stack; a multiply-and-sum does not.
-        y = (flat * weight).sum(-1, keepdim=True)
-        return (y if bias is None else y + bias[:, None, :]).reshape(*x.shape[:-1], 1)
-    if S == 1:
-        # One seed: the same numbers as the batched product (checked), at the cost of a plain one.
-        b = None if bias is None else bias.view(out_features)
-        return F.linear(x, weight.view(out_features, -1), b)
-    if bias is None:
-        y = torch.bmm(flat, weight.transpose(1, 2))
-    else:
-        y = torch.baddbmm(bias[:, None, :], flat, weight.transpose(1, 2))
-    return y.reshape(*x.shape[:-1], out_features)
-
-
-def _matvec(matrix: torch.Tensor, vector: torch.Tensor) -> torch.Tensor:
-    """matrix @ vector, (out, in) @ (in,); seed stacks (S, out, in) @ (S, in) -> (S, out)."""
-    if matrix.dim() == 2:
-        return matrix @ vector
-    return (matrix @ vector[..., None]).squeeze(-1)
-
-
-class Linear(nn.Linear):
-    """``nn.Linear`` (same parameter names and initialisation), or with ``seeds=S`` a stack of S of them."""
-
-    def __init__(self, in_features: int, out_features: int, bias: bool = True, seeds: int | None = None) -> None:
-        super().__init__(in_features, out_features, bias)
-        if seeds is not None:
-            # Stacks are filled by stack_seeds (per-seed initialisation); this shape is what matters here.
-            self.weight = nn.Parameter(self.weight.detach().expand(seeds, -1, -1).clone())
-            if bias:
-                self.bias = nn.Parameter(self.bias.detach().expand(seeds, -1).clone())
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return seed_linear(x, self.weight, self.bias)
-
-
-def _mlp(sizes: list[int], last_relu: bool, seeds: int | None = None, activation: str = "relu") -> nn.Sequential:
-    """Linear layers of ``sizes`` with the :data:`ACTIVATIONS` entry ``activation`` between them (and after the
-    last if ``last_relu``)."""
-    layers: list[nn.Module] = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers.append(Linear(a, b, seeds=seeds))
-        if i < len(sizes) - 2 or last_relu:
-            layers.append(ACTIVATIONS[activation]())
-    return nn.Sequential(*layers)
 
 
 class GraphAttentionLayer(nn.Module):
@@ -174,9 +113,9 @@ class GraphAttentionLayer(nn.Module):
             # a^T [W_q h_i + b_q || W_k h_j] folded into two 1-row maps: the same function and the same
             # gradients as applying the layers one after the other, without the (B, M, 32) intermediates.
             w_q = self.att_q.weight @ self.query.weight  # (1, E)
-            b_q = _matvec(self.att_q.weight, self.query.bias) + self.att_q.bias  # (1,)
+            b_q = matvec(self.att_q.weight, self.query.bias) + self.att_q.bias  # (1,)
             w_k = self.att_k.weight @ self.key.weight
-            b_k = _matvec(self.att_k.weight, self.key.bias)
+            b_k = matvec(self.att_k.weight, self.key.bias)
             q = seed_linear(h, w_q, b_q)  # (B, M, 1)
             k = seed_linear(h, w_k, b_k)
             logits = F.leaky_relu(q + k.transpose(-1, -2), 0.2)  # (B, M, 1) + (B, 1, M)
@@ -191,7 +130,7 @@ class GraphAttentionLayer(nn.Module):
 
 def _masked_softmax(logits: torch.Tensor, adjacency: torch.Tensor) -> torch.Tensor:
     """Softmax of (..., M, M) logits over the neighbours j that ``adjacency`` allows (row i = node i's)."""
-    logits = logits.masked_fill(~adjacency, _NEG)
+    logits = logits.masked_fill(~adjacency, NEG)
     # Softmax over neighbours written out: torch.softmax over a last dim of 6-11 is 3-4x slower on CPU.
     e = torch.exp(logits - logits.amax(dim=-1, keepdim=True))
     return e / e.sum(dim=-1, keepdim=True)
@@ -249,8 +188,8 @@ class GraphEncoder(nn.Module):
         super().__init__()
         self.use_heading = cfg.use_heading
         act = cfg.activation
-        self.robot_encoder = _mlp([ROBOT_DIM, cfg.robot_hidden, cfg.embed], last_relu=True, seeds=seeds, activation=act)
-        self.human_encoder = _mlp([HUMAN_DIM, cfg.human_hidden, cfg.embed], last_relu=True, seeds=seeds, activation=act)
+        self.robot_encoder = mlp([ROBOT_DIM, cfg.robot_hidden, cfg.embed], last_relu=True, seeds=seeds, activation=act)
+        self.human_encoder = mlp([HUMAN_DIM, cfg.human_hidden, cfg.embed], last_relu=True, seeds=seeds, activation=act)
         if cfg.attention_form == "reference":
             self.layers = nn.ModuleList(ReferenceGraphAttentionLayer(cfg.embed, act, seeds)
                                         for _ in range(cfg.gat_layers))
@@ -282,9 +221,9 @@ class DuelingQNetwork(nn.Module):
         self.seeds = seeds
         d = cfg.dueling_hidden
         self.encoder = GraphEncoder(cfg, seeds)
-        self.trunk = _mlp([cfg.embed, d, d], last_relu=True, seeds=seeds)
-        self.value = _mlp([d, d, 1], last_relu=False, seeds=seeds)
-        self.advantage = _mlp([d, d, cfg.n_actions], last_relu=False, seeds=seeds)
+        self.trunk = mlp([cfg.embed, d, d], last_relu=True, seeds=seeds)
+        self.value = mlp([d, d, 1], last_relu=False, seeds=seeds)
+        self.advantage = mlp([d, d, cfg.n_actions], last_relu=False, seeds=seeds)
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor,
                 return_attention: bool = False):
@@ -320,7 +259,7 @@ class EnvironmentModel(nn.Module):
         self.cfg = cfg = cfg or ModelConfig()
         self.seeds = seeds
         self.encoder = GraphEncoder(cfg, seeds)
-        self.head = _mlp([cfg.embed, cfg.predictor_hidden, HUMAN_DIM], last_relu=False, seeds=seeds,
+        self.head = mlp([cfg.embed, cfg.predictor_hidden, HUMAN_DIM], last_relu=False, seeds=seeds,
                          activation=cfg.activation)
 
     def forward(self, robot: torch.Tensor, humans: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
@@ -330,18 +269,3 @@ class EnvironmentModel(nn.Module):
         return out if self.cfg.env_model_output == "absolute" else humans + out
 
 
-def stack_seeds(networks: list[nn.Module]) -> nn.Module:
-    """One seed stack holding these S networks (same class and config), parameters copied, seed s =
-    ``networks[s]``."""
-    first = networks[0]
-    if any(type(n) is not type(first) or n.cfg != first.cfg for n in networks):
-        raise ValueError("stack_seeds needs networks of one class and one ModelConfig")
-    stacked = type(first)(first.cfg, seeds=len(networks))
-    states = [n.state_dict() for n in networks]
-    stacked.load_state_dict({k: torch.stack([st[k] for st in states]) for k in states[0]})
-    return stacked
-
-
-def unstack_seed(stacked: nn.Module, seed_index: int) -> dict[str, torch.Tensor]:
-    """The state dict of seed ``seed_index`` of a stack: loads into the plain network of the same class."""
-    return {k: v[seed_index].detach().clone() for k, v in stacked.state_dict().items()}

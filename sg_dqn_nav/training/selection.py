@@ -19,40 +19,22 @@ from crowd_sim_node.config import GAMMA
 from crowd_sim_node.frames import planning_frame_to_world, to_planning_frame
 from crowd_sim_node.metrics import compute_metrics
 
-from .evaluate import run_batched_episodes
-from .planner import RolloutPlanner
-from .settings import PlannerConfig
-from .value_baselines import OneStepLookahead
-from .names import VALUE_POLICIES
-from .sgdqn import SGDQNPolicy, checkpoint_policy, load_checkpoint, read_checkpoint, trained_policy
+from ..common.checkpoint import checkpoint_policy, read_checkpoint
+from ..common.settings import PlannerConfig
+from ..evaluate import run_batched_episodes
+from ..methods import make_policy
 
 
-LOOKAHEAD_CANDIDATES_PER_CALL = 8192
-"""(state, action, human) triples per one-step-lookahead call in batched validation. A whole validation batch
-(100 states x 81 actions x 10 humans) gives LM-SARL tens-of-MB intermediates (its local maps), which glibc
-hands out as fresh mmaps that page-fault on every step: a quarter of its validation time was the kernel's.
-In calls of this size the same decisions come 1.57x faster (LM-SARL) / 1.33x (MP-RGL); docs/results.md."""
-
-
-def make_batch_policy(planner: RolloutPlanner | OneStepLookahead, planning_actions: torch.Tensor):
-    # (the planner's ``input_frame`` says which frame its states and ``planning_actions`` are in)
+def make_batch_policy(decision, planning_actions: torch.Tensor):
     """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2).
 
-    A one-step lookahead decides in chunks of states of at most :data:`LOOKAHEAD_CANDIDATES_PER_CALL`
-    (state, action, human) triples each (every state is decided on its own, so chunking changes no decision);
-    the SG-DQN planner takes the whole batch (its tensors are small)."""
-    def plan(rg: torch.Tensor, hg: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
-        if not isinstance(planner, OneStepLookahead):
-            return planner.plan(rg, hg, mask)
-        per_call = max(1, LOOKAHEAD_CANDIDATES_PER_CALL // (len(planning_actions) * max(1, hg.shape[1])))
-        return torch.cat([planner.plan(rg[i:i + per_call], hg[i:i + per_call], mask[i:i + per_call])
-                          for i in range(0, len(rg), per_call)])
-
+    :param decision: a learned policy's ``batch_decision`` (the SG-DQN planner, a one-step lookahead): its
+        ``plan_batch`` decides planning-frame states of its ``input_frame``, in which ``planning_actions`` lie."""
     def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         rg, hg = to_planning_frame(torch.as_tensor(robot, dtype=torch.float32),
-                                   torch.as_tensor(humans, dtype=torch.float32), planner.input_frame)
-        a = plan(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
-        return planning_frame_to_world(planning_actions[a].double().numpy(), robot, planner.input_frame)
+                                   torch.as_tensor(humans, dtype=torch.float32), decision.input_frame)
+        a = decision.plan_batch(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
+        return planning_frame_to_world(planning_actions[a].double().numpy(), robot, decision.input_frame)
     return policy
 
 
@@ -72,21 +54,11 @@ class Candidate:
 def validate_checkpoint(path: str | Path, val_cases: int, depth: int | None = None, width: int = PlannerConfig.width,
                         batch: int = 100) -> dict:
     """The paper's metrics of a checkpoint on validation cases 0..val_cases-1, with the decision `evaluate`
-    uses: for sg_dqn / dueling_dqn the planner at depth ``depth`` (default: 1 for an sg_dqn checkpoint, 0 for a
-    dueling_dqn one) and width k; for lm_sarl / mp_rgl their one-step lookahead."""
-    if checkpoint_policy(read_checkpoint(path)[0]) in VALUE_POLICIES:
-        from .value_baselines import ValueLookaheadPolicy
-
-        shipped = ValueLookaheadPolicy.from_file(path)
-        planner = shipped.lookahead
-    else:
-        checkpoint = load_checkpoint(path)
-        if depth is None:
-            depth = 0 if trained_policy(checkpoint) == "dueling_dqn" else 1
-        shipped = SGDQNPolicy(checkpoint, depth=depth, width=width)
-        planner = shipped.planner
-    sim = shipped.checkpoint.sim_config
-    policy = make_batch_policy(planner, shipped.planning_actions)
+    uses: the policy the checkpoint was trained as (``sg_dqn_nav.methods.make_policy``), its planner at depth
+    ``depth`` (default: the method's) and width k for a Q method, the one-step lookahead for a value method."""
+    data, sim = read_checkpoint(path)
+    shipped = make_policy(checkpoint_policy(data), sim, model=path, planning_depth=depth, planning_width=width)
+    policy = make_batch_policy(shipped.batch_decision, shipped.planning_actions)
     records = []
     for start in range(0, val_cases, batch):
         records += run_batched_episodes(policy, sim, "val", list(range(start, min(val_cases, start + batch))))

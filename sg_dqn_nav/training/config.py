@@ -1,66 +1,21 @@
-"""The learned side's settings dataclasses: the planner's (:class:`PlannerConfig`) and training's
-(:class:`TrainConfig`, every hyperparameter of a run).
+"""Training's hyperparameters (:class:`TrainConfig`, every setting of a run) and how saved run configs are read
+back (settings added or renamed since a run saved its config).
 
-Torch-free on purpose: the command line builds its flags from these classes (:func:`sg_dqn_nav.schema.add_flags`)
-without importing torch. ``sg_dqn_nav.planner`` and ``sg_dqn_nav.train`` re-export them.
+Torch-free on purpose: the command line builds its flags from :class:`TrainConfig` without importing torch.
 """
 from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
 
-from crowd_sim_node.config import GAMMA, TIME_STEP
-from crowd_sim_node.frames import INPUT_FRAMES
+from crowd_sim_node.config import GAMMA
 
-from .names import LEARNED_POLICIES, VALUE_POLICIES
+from ..common.registry import LEARNED_POLICIES, method
+from ..common.settings import PlannerConfig, Q_NETWORK_FORMS, check_choices, check_input_frame, upgrade_settings
 
-#: The Q networks' form switches (``sg_dqn_nav.model.ModelConfig``; SG-DQN and the dueling DQN), each with its
-#: choices, the first the default: the paper's form, then the reference code's (issue 38, step 3).
-Q_NETWORK_FORMS = {
-    "activation": ("relu", "reference_leaky"),
-    "attention_form": ("paper", "reference"),
-    "dueling_mean": ("sample", "batch"),
-    "env_model_output": ("residual", "absolute"),
-}
 #: ``TrainConfig.replay_sampling``: 'uniform' (every minibatch drawn with replacement) or 'shuffled' (the reference's
 #: DataLoader: each episode's minibatches are consecutive slices of a fresh permutation of the memory).
 REPLAY_SAMPLINGS = ("uniform", "shuffled")
-
-
-@dataclass(frozen=True)
-class PlannerConfig:
-    depth: int = 1
-    """Planning depth d (paper: 1); 0 = greedy Q (dueling DQN)."""
-    width: int = 10
-    """Planning width k (paper: 10)."""
-    discount: float = GAMMA ** TIME_STEP
-    """Per-step discount gamma^(dt * v_pref) = 0.9^0.25 ~ 0.974."""
-    time_step: float = TIME_STEP
-    """s."""
-    terminal_mask: bool = True
-    """Do not bootstrap past a predicted collision or arrival (consistent with training on terminal transitions;
-    the reference code's planner has no such mask: ``--planning-terminal-mask false`` evaluates without it)."""
-
-    def __post_init__(self) -> None:
-        if self.depth < 0 or self.width < 1:
-            raise ValueError(f"planning depth must be >= 0 and width >= 1, got d={self.depth}, k={self.width}")
-
-
-def check_choices(cfg, table: dict[str, tuple[str, ...]]) -> None:
-    """Raise ValueError naming the first field of ``cfg`` whose value is not among its choices in ``table``."""
-    for name, choices in table.items():
-        if getattr(cfg, name) not in choices:
-            raise ValueError(f"{name} must be one of {choices}, got {getattr(cfg, name)!r}")
-
-
-def check_input_frame(policy: str, frame: str) -> None:
-    """Raise ValueError unless ``frame`` is one of INPUT_FRAMES and available to ``policy`` ('translated' is an
-    MP-RGL diagnostic; TrainConfig and the networks' configs check alike)."""
-    if frame not in INPUT_FRAMES:
-        raise ValueError(f"input_frame must be one of {INPUT_FRAMES}, got {frame!r}")
-    if frame == "translated" and policy != "mp_rgl":
-        raise ValueError(f"input_frame='translated' is an MP-RGL diagnostic: it applies to mp_rgl only, not {policy} "
-                         "(input_frame='reference' gives every method the reference code's input)")
 
 
 @dataclass
@@ -139,7 +94,7 @@ class TrainConfig:
         check_input_frame(self.policy, self.input_frame)
         check_choices(self, {**Q_NETWORK_FORMS, "replay_sampling": REPLAY_SAMPLINGS})
         changed = [name for name, choices in Q_NETWORK_FORMS.items() if getattr(self, name) != choices[0]]
-        if changed and self.policy in VALUE_POLICIES:
+        if changed and method(self.policy).learns != "Q":
             raise ValueError(f"{', '.join(changed)} shape the Q networks (sg_dqn, dueling_dqn), not {self.policy}")
         for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
                      "parallel_envs", "threads", "replay_capacity"):
@@ -154,15 +109,6 @@ class TrainConfig:
 #: config without the key was trained with that value (a resume or an archived sweep seed reads it so).
 ADDED_SETTINGS = {"input_frame": "goal", **{name: choices[0] for name, choices in Q_NETWORK_FORMS.items()},
                   "replay_sampling": "uniform"}
-
-#: Settings renamed since runs saved their configs: old name -> new name (the value is kept).
-RENAMED_SETTINGS = {"value_input_frame": "input_frame"}
-
-
-def upgrade_settings(saved: dict) -> dict:
-    """A saved TrainConfig or network-config dict (or ``--set`` overrides) with renamed keys under their new names."""
-    return {RENAMED_SETTINGS.get(k, k): v for k, v in saved.items()}
-
 
 def with_added_settings(saved: dict) -> dict:
     """A saved TrainConfig dict under today's names (:data:`RENAMED_SETTINGS`), completed with

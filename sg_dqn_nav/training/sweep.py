@@ -1,7 +1,7 @@
 """``sg-dqn-nav sweep``: train and evaluate a grid of (policy, scenario) x seeds on a Dask cluster.
 
 Every (policy, scenario) group is one Dask task that trains all its seeds in one process
-(:func:`sg_dqn_nav.train.train_seeds`), or, with ``seeds_per_group`` K, one task per K of its seeds (so that
+(:func:`sg_dqn_nav.training.train.train_seeds`), or, with ``seeds_per_group`` K, one task per K of its seeds (so that
 the six seeds of one group can use two workers); when a group's seeds are trained, each seed's model is chosen with
 ``select`` (validation cases only) and evaluated on test cases 0..N-1 as further tasks. ``SWEEP/manifest.json``
 records every run (config, status, wall time, result paths, metrics). Rerunning the same command skips the
@@ -25,8 +25,8 @@ from typing import Any
 
 from crowd_sim_node.config import SCENARIOS
 
-from .names import LEARNED_POLICIES, TABLE_POLICIES
-from .settings import config_differences, with_added_settings
+from ..common.registry import LEARNED_POLICIES, TABLE_POLICIES
+from .config import config_differences, with_added_settings
 
 MANIFEST_FORMAT = "sg_dqn_nav/sweep-1"
 ARCHIVED_MANIFEST = "sweep_manifest.json"
@@ -142,8 +142,8 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
 
     from crowd_sim_node.config import SimConfig
 
-    from .evaluate import evaluate
-    from .policies import make_policy
+    from ..evaluate import evaluate
+    from ..methods import make_policy
     from .selection import select_checkpoint
 
     torch.set_num_threads(1)
@@ -475,7 +475,7 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     left where they are."""
     import shutil
 
-    from .tools.curves import read_train_log, training_curve, write_training_curve
+    from ..tools.curves import read_train_log, training_curve, write_training_curve
 
     folder, dest = Path(folder), Path(dest)
     manifest = load_manifest(folder)

@@ -1,9 +1,9 @@
 """Training of every learned policy: the paper's Algorithm 1 (deep Q-learning), S seeds at once.
 
-Reads top to bottom like the algorithm: seeds, simulator, the learner (``sg_dqn_nav.learners``: Q + target
-+ environment model for SG-DQN, Q + target for the dueling DQN), one replay memory per seed, epsilon-greedy
-rollouts with the learner's greedy choice (SG-DQN: the online planner), minibatch updates, the target copy
-every C = 500 episodes, validation and checkpoints every 500 episodes.
+Reads top to bottom like the algorithm: seeds, simulator, the method's learner (``sg_dqn_nav.methods.make_learner``:
+Q + target + environment model for SG-DQN, Q + target for the dueling DQN, V + target for the value methods), one
+replay memory per seed, epsilon-greedy rollouts with the learner's greedy choice (SG-DQN: the online planner),
+minibatch updates, the target copy every C = 500 episodes, validation and checkpoints every 500 episodes.
 
 Seeds: ``train_seeds(cfg, seeds=[7, 17, ...])`` trains independent learners in one process, their parameters
 stacked along a seed dimension, so that every forward, backward and optimizer step serves all seeds in one
@@ -35,10 +35,13 @@ from crowd_sim_node.env import BatchCrowdSim, Outcome
 from crowd_sim_node.frames import N_ACTIONS, planning_frame_to_world, to_planning_frame
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_return_per_step
 
-from .learners import QLearner, make_learner
-from .names import LEARNED_POLICIES
-from .settings import TrainConfig, config_differences, upgrade_settings, with_added_settings
-from .sgdqn import read_checkpoint
+from ..common.checkpoint import read_checkpoint
+from ..common.learner import SeedStackLearner
+from ..common.registry import LEARNED_POLICIES, method
+from ..common.settings import upgrade_settings
+from ..methods import make_learner
+from ..tools.curves import plot_training_curves
+from .config import TrainConfig, config_differences, with_added_settings
 
 TRAIN_STATE_FORMAT = "sg_dqn_nav/train-state-2"
 
@@ -144,10 +147,10 @@ class ReplayMemory:
         self.target_stale[:] = True
 
     @torch.no_grad()
-    def sync_target_q(self, learner: QLearner, chunk: int = 4096) -> None:
+    def sync_target_q(self, learner: SeedStackLearner, chunk: int = 4096) -> None:
         """Compute Q_target(s', .) for the transitions added (or invalidated) since the last call, all seeds
         in one batched call per chunk (seeds with fewer stale entries are padded; padding is not written)."""
-        if self.next_target_q.shape[-1] == 0:  # a learner that caches nothing (QLearner.target_width)
+        if self.next_target_q.shape[-1] == 0:  # a learner that caches nothing (SeedStackLearner.target_width)
             return
         stale = [torch.nonzero(self.target_stale[s, : self.size[s]]).squeeze(1) for s in range(self.seeds)]
         longest = max(len(x) for x in stale)
@@ -189,7 +192,8 @@ def _planning_frame_stacks(robot: np.ndarray, humans: np.ndarray, S: int, input_
     return rg.reshape(S, -1, rg.shape[-1]), hg.reshape(S, -1, *hg.shape[1:])
 
 
-def validate_seeds(learner: QLearner, sim_cfg: SimConfig, phase: str, case_ids: list[int]) -> list[list[EpisodeRecord]]:
+def validate_seeds(learner: SeedStackLearner, sim_cfg: SimConfig, phase: str,
+                   case_ids: list[int]) -> list[list[EpisodeRecord]]:
     """Every seed's greedy policy on the same cases, all S x len(case_ids) episodes in one batched simulator
     (each step one greedy call for all of them); returns the records per seed."""
     S, V = learner.seeds, len(case_ids)
@@ -516,47 +520,19 @@ def write_logs(out: Path, history: list[dict], val_history: list[dict]) -> None:
         plot_training_curves(out, history)
 
 
-def plot_training_curves(out: Path, history: list[dict]) -> Path | None:
-    """The paper's Fig. 4: 100-episode running means of total reward, average return, navigation
-    time (successful episodes) and discomfort frequency."""
-    if not history:
-        return None
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from .tools.curves import running_mean, running_nav_time
-
-    ep = np.array([h["episode"] for h in history])
-    panels = [("total reward", running_mean([h["total_reward"] for h in history])),
-              ("average return", running_mean([h["avg_return"] for h in history])),
-              ("navigation time (s)", running_nav_time(history)),
-              ("discomfort frequency", running_mean([h["discomfort"] for h in history]))]
-    fig, axes = plt.subplots(1, 4, figsize=(16, 3.2))
-    for ax, (title, y) in zip(axes, panels):
-        ax.plot(ep, y)
-        ax.set_title(title)
-        ax.set_xlabel("episode")
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = out / "training_curves.png"
-    fig.savefig(path, dpi=80)
-    plt.close(fig)
-    return path
-
-
 def policy_train_config(policy: str, scenario: str, seed: int = 7, overrides: dict | None = None,
                         episodes: int | None = None) -> TrainConfig:
-    """The TrainConfig of one learned policy: ``overrides`` (TrainConfig fields) on the defaults, and the dueling
-    DQN at planning depth 0 (ValueError if asked for another depth)."""
+    """The TrainConfig of one learned policy: ``overrides`` (TrainConfig fields) on the defaults, and a method with a
+    fixed planning depth (the dueling DQN: 0) at that depth (ValueError if asked for another)."""
     if policy not in LEARNED_POLICIES:
         raise ValueError(f"no trainer for policy {policy!r}: trainable policies are {LEARNED_POLICIES}")
     overrides = upgrade_settings(dict(overrides or {}))  # an archived sweep's --set may use an old name
-    if policy == "dueling_dqn":
-        if overrides.get("planning_depth", 0) != 0:
-            raise ValueError("dueling_dqn trains at planning depth 0; use --policy sg_dqn for depth > 0")
-        overrides["planning_depth"] = 0
+    row = method(policy)
+    if row.fixed_depth:
+        if overrides.get("planning_depth", row.planning_depth) != row.planning_depth:
+            raise ValueError(f"{policy} trains at planning depth {row.planning_depth}; use --policy sg_dqn for "
+                             f"depth > 0")
+        overrides["planning_depth"] = row.planning_depth
     if episodes is not None:
         overrides["episodes"] = episodes
     return TrainConfig(scenario=scenario, seed=seed, policy=policy, **overrides)

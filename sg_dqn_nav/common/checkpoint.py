@@ -1,0 +1,112 @@
+"""The checkpoint format every learned method writes and reads: one self-describing torch file (format, code
+version, frame, action space, the simulator it was trained in, the network config, weights and training metrics).
+A method adds its own weight entries; :func:`read_checkpoint` makes the checks every checkpoint must pass."""
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import torch
+
+from crowd_sim_node.config import SimConfig
+from crowd_sim_node.frames import N_ACTIONS, N_HEADINGS, N_SPEEDS
+
+from .. import __version__
+from .settings import upgrade_settings
+
+CHECKPOINT_FORMAT = "sg_dqn_nav/checkpoint-1"
+FRAME = "goal_aligned"
+"""The checkpoint header's ``frame`` of a goal-frame model (every checkpoint before input frames existed)."""
+#: The header's ``frame`` per input frame (``TrainConfig.input_frame``): how the states and actions are laid out.
+CHECKPOINT_FRAMES = {"goal": FRAME, "translated": FRAME, "reference": "episode"}
+MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
+"""The shipped models, ``sg_dqn_nav/models/<policy>_<scenario>.pt``."""
+
+
+def action_space_spec(v_pref: float, input_frame: str = "goal") -> dict:
+    """The action table's description in a checkpoint; its ``frame`` says what the headings are relative to (the
+    goal direction, or the episode frame's axes)."""
+    return {"n_actions": N_ACTIONS, "n_headings": N_HEADINGS, "n_speeds": N_SPEEDS, "v_pref": v_pref,
+            "speeds": "linear", "order": "index = heading * 5 + speed + 1, 0 = stop",
+            "frame": CHECKPOINT_FRAMES[input_frame]}
+
+
+def code_version() -> str:
+    """Package version plus the git commit when run from a checkout."""
+    try:
+        sha = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=Path(__file__).parent,
+                             capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        sha = ""
+    return f"{__version__}+{sha}" if sha else __version__
+
+
+def shipped_model(scenario: str, policy: str = "sg_dqn") -> Path:
+    """Path of the trained model of ``policy`` that ships with the package for ``scenario``."""
+    path = MODELS_DIR / f"{policy}_{scenario}.pt"
+    if not path.exists():
+        raise FileNotFoundError(f"no shipped {policy} model for scenario {scenario!r} at {path}; train one with "
+                                f"`sg-dqn-nav train --policy {policy} --scenario {scenario}` and pass --model")
+    return path
+
+
+def checkpoint_header(sim_config: SimConfig, input_frame: str = "goal") -> dict:
+    """What every checkpoint of a learned policy starts with: format, code version, frame, action space
+    and the simulator it was trained in (SG-DQN's and the value baselines' alike)."""
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "code_version": code_version(),
+        "frame": CHECKPOINT_FRAMES[input_frame],
+        "action_space": action_space_spec(sim_config.robot_v_pref, input_frame),
+        "sim_config": sim_config.to_dict(),
+    }
+
+
+def write_checkpoint(path: str | Path, payload: dict) -> Path:
+    """``payload`` (a :func:`checkpoint_header` plus the method's entries) saved to ``path`` atomically: an
+    interrupted save never leaves a half-written checkpoint."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(payload, tmp)
+    tmp.replace(path)
+    return path
+
+
+def weights(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    """A module's state dict, detached copies (what a checkpoint stores)."""
+    return {k: v.detach().clone() for k, v in module.state_dict().items()}
+
+
+def read_checkpoint(path: str | Path, expect_scenario: str | None = None) -> tuple[dict, SimConfig]:
+    """The raw content of a learned policy's checkpoint and its simulator config, after the checks every
+    checkpoint must pass (readable, our format, our frame and action space, the expected scenario); a
+    ValueError says which failed."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # torch raises many types for a corrupt file
+        raise ValueError(f"{path} is not a readable torch checkpoint ({type(exc).__name__}: {exc})") from exc
+    if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
+        fmt = data.get("format") if isinstance(data, dict) else type(data).__name__
+        raise ValueError(f"{path} is not an sg_dqn_nav checkpoint (format {fmt!r}, expected {CHECKPOINT_FORMAT!r})")
+    input_frame = upgrade_settings(data.get("model_config") or {}).get("input_frame", "goal")
+    if input_frame not in CHECKPOINT_FRAMES or data.get("frame") != CHECKPOINT_FRAMES[input_frame]:
+        raise ValueError(f"{path} was trained in frame {data.get('frame')!r} with input frame {input_frame!r}; this "
+                         f"code reads the frames {CHECKPOINT_FRAMES}")
+    sim_cfg = SimConfig.from_dict(data["sim_config"])
+    want = action_space_spec(sim_cfg.robot_v_pref, input_frame)
+    if data.get("action_space") != want:
+        raise ValueError(f"{path} has action space {data.get('action_space')}, expected {want}")
+    if expect_scenario is not None and sim_cfg.scenario != expect_scenario:
+        raise ValueError(f"{path} was trained on the {sim_cfg.scenario!r} scenario, not {expect_scenario!r} "
+                         f"(pass the matching --model or --scenario)")
+    return data, sim_cfg
+
+
+def checkpoint_policy(data: dict) -> str:
+    """The policy a checkpoint's content was trained as: its ``policy`` entry (value baselines), else
+    ``train_info.policy`` ('sg_dqn' for SG-DQN checkpoints older than that field)."""
+    return data.get("policy") or (data.get("train_info") or {}).get("policy", "sg_dqn")
