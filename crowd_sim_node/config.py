@@ -23,6 +23,8 @@ TIMEOUT_RULES = ("reference", "time_limit")
 REGOAL_COUNTS = ("since_regoal", "consecutive")
 #: How a (phase, case id) seeds its episode (``crowd_sim_node.scenarios.case_rng``).
 CASE_SEEDS = ("ours", "reference")
+#: The robot's kinematics (``SimConfig.robot_kinematics``; ``crowd_sim_node.kinematics``).
+KINEMATICS = ("holonomic", "unicycle")
 
 
 @dataclass(frozen=True)
@@ -108,7 +110,14 @@ class SimConfig:
     robot_goal: tuple[float, float] = (0.0, 4.0)
     """m, world frame."""
     robot_theta: float = math.pi / 2
-    """Heading of the holonomic robot, rad; never updated in holonomic mode (code)."""
+    """The robot's heading at the start of an episode, rad; never updated in holonomic mode (code)."""
+    robot_kinematics: str = "holonomic"
+    """'holonomic' (the paper's: the commanded velocity at once) or 'unicycle' (a differential-drive base: it turns
+    towards the commanded direction by at most ``rotation_constraint`` in a step and drives along its heading;
+    its 81 actions are speeds x turns relative to the heading)."""
+    rotation_constraint: float = math.pi
+    """Unicycle only: the largest turn in one step, rad, in (0, pi]; the 16 action turns span +- it (SG-D3QN's
+    unicycle robot: pi)."""
     regoal: bool = True
     """Non-stop humans: draw a new goal after ``regoal_steps`` steps at the goal."""
     regoal_steps: int = 2
@@ -150,6 +159,10 @@ class SimConfig:
             raise ValueError(f"regoal_steps must be >= 1, got {self.regoal_steps}")
         if self.regoal_rule not in ("circle", "square"):
             raise ValueError(f"regoal_rule must be 'circle' or 'square', got {self.regoal_rule!r}")
+        if self.robot_kinematics not in KINEMATICS:
+            raise ValueError(f"robot_kinematics must be one of {KINEMATICS}, got {self.robot_kinematics!r}")
+        if not 0.0 < self.rotation_constraint <= math.pi:
+            raise ValueError(f"rotation_constraint must be in (0, pi] rad, got {self.rotation_constraint}")
         if sorted(self.terminal_priority) != ["collision", "success", "timeout"]:
             raise ValueError("terminal_priority must order exactly 'timeout', 'collision', 'success'")
 

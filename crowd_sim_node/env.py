@@ -18,6 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from .config import SimConfig
+from .kinematics import unicycle_step
 from .orca import CentralizedOrca
 from .reward import compute_reward, compute_reward_one
 from .scenarios import case_rng, crowd_rng, generate_crowd, sample_new_goal
@@ -82,6 +83,8 @@ class BatchCrowdSim:
         self.human_num = n
         self.robot_pos = np.zeros((B, 2))
         self.robot_vel = np.zeros((B, 2))
+        self.robot_theta = np.full(B, cfg.robot_theta)
+        """(B,) heading, rad: constant for a holonomic robot, turned by the steps of a unicycle one."""
         self.robot_goal = np.zeros((B, 2))
         self.human_pos = np.zeros((B, n, 2))
         self.human_vel = np.zeros((B, n, 2))
@@ -111,6 +114,7 @@ class BatchCrowdSim:
         self.case_id[index] = case_id
         self.robot_pos[index] = robot_start
         self.robot_vel[index] = 0.0
+        self.robot_theta[index] = self.cfg.robot_theta
         self.robot_goal[index] = robot_goal
         self.human_pos[index] = position
         self.human_vel[index] = 0.0
@@ -207,7 +211,7 @@ class BatchCrowdSim:
         robot[:, 4] = cfg.robot_radius
         robot[:, 5:7] = self.robot_goal
         robot[:, 7] = cfg.robot_v_pref
-        robot[:, 8] = cfg.robot_theta
+        robot[:, 8] = self.robot_theta
         humans = np.concatenate([self.human_pos, self.human_vel, self.human_radius[..., None]], axis=-1)
         return Observation(robot, humans)
 
@@ -222,7 +226,7 @@ class BatchCrowdSim:
         """Advance the active, unfinished episodes by one time step.
 
         :param actions: (B, 2) robot velocities in the world frame, m/s; speeds above v_pref are
-            scaled down to v_pref (holonomic robot).
+            scaled down to v_pref; a unicycle robot follows them as ``crowd_sim_node.kinematics`` says.
         :param active: optional (B,) bool; episodes that are inactive or already done are left as they are.
         :return: (observation, reward (B,), done (B,), info). Inactive episodes get reward 0 and
             outcome RUNNING.
@@ -237,6 +241,10 @@ class BatchCrowdSim:
         speed = np.sqrt((actions * actions).sum(-1, keepdims=True))
         actions = np.where(speed > cfg.robot_v_pref, actions * cfg.robot_v_pref / np.maximum(speed, 1e-12), actions)
         actions = np.where(live[:, None], actions, 0.0)
+        theta = self.robot_theta
+        if cfg.robot_kinematics == "unicycle":
+            actions, turned = unicycle_step(actions, theta, cfg.rotation_constraint)
+            theta = np.where(live, turned, theta)
 
         new_vel = self.human_vel.copy()
         for b in np.flatnonzero(live):
@@ -265,6 +273,7 @@ class BatchCrowdSim:
         done_now = live & (outcome != _RUNNING)
         discomfort = live & (outcome == _RUNNING) & (r.min_separation < rw.discomfort_dist)
 
+        self.robot_theta = theta
         if live.all():  # the usual case (always, for one episode): nothing to keep from before
             self.robot_pos, self.robot_vel, self.human_pos, self.human_vel = robot_next, actions, human_next, new_vel
         else:
@@ -402,6 +411,10 @@ class CrowdSim:
         speed = math.sqrt(vx * vx + vy * vy)
         if speed > cfg.robot_v_pref:  # scaled to v_pref, as the batch does
             vx, vy = vx * cfg.robot_v_pref / max(speed, 1e-12), vy * cfg.robot_v_pref / max(speed, 1e-12)
+        theta = float(b.robot_theta[0])
+        if cfg.robot_kinematics == "unicycle":  # the batch's own numpy operations: the same numbers
+            driven, turned = unicycle_step(np.array([[vx, vy]]), np.array([theta]), cfg.rotation_constraint)
+            (vx, vy), theta = driven[0].tolist(), float(turned[0])
 
         human_pos, human_goal = b.human_pos[0].tolist(), b.human_goal[0].tolist()
         radii = b.human_radius[0].tolist()
@@ -427,6 +440,7 @@ class CrowdSim:
 
         b.robot_pos = np.array([robot_next])
         b.robot_vel = np.array([[vx, vy]])
+        b.robot_theta = np.array([theta])
         n = len(human_pos)
         b.human_pos = np.array([human_next]).reshape(1, n, 2)
         b.human_vel = np.array([new_vel], dtype=np.float64).reshape(1, n, 2)
@@ -435,7 +449,7 @@ class CrowdSim:
         b._turned[0] = False
         regoaled = self._regoal(human_next, human_goal, radii) if cfg.regoal else np.zeros(n, dtype=bool)
         robot = np.array([robot_next[0], robot_next[1], vx, vy, cfg.robot_radius, goal[0], goal[1],
-                          cfg.robot_v_pref, cfg.robot_theta])
+                          cfg.robot_v_pref, theta])
         humans = np.concatenate([b.human_pos[0], b.human_vel[0], b.human_radius[0][:, None]], axis=-1)
         return StepResult(Observation(robot, humans), reward, done, Outcome(outcome), r.min_separation,
                           discomfort, steps * dt, regoaled)

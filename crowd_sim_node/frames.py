@@ -57,19 +57,31 @@ def to_goal_frame(robot, humans):
     return robot_t, humans_t
 
 
-def action_table(v_pref: float = 1.0) -> np.ndarray:
-    """The 81 actions as velocities in the goal-aligned frame, (81, 2) m/s.
+def action_table(v_pref: float = 1.0, kinematics: str = "holonomic", rotation_constraint: float = math.pi
+                 ) -> np.ndarray:
+    """The 81 actions as velocities, (81, 2) m/s: in the goal-aligned frame for a holonomic robot, relative to the
+    robot's heading for a unicycle one (:func:`action_velocities` turns them into the state's frame).
 
-    Index 0 = stop; index = heading * 5 + speed + 1 for heading in 0..15 (0, 22.5, ..., 337.5 deg
-    from the goal direction) and linear speeds (speed + 1) / 5 * v_pref (reference code order).
+    Index 0 = stop; index = heading * 5 + speed + 1 for 16 headings and linear speeds (speed + 1) / 5 * v_pref
+    (reference code order). Holonomic: headings 0, 22.5, ..., 337.5 deg from the goal direction. Unicycle: turns
+    ``linspace(-rotation_constraint, rotation_constraint, 16)`` from the heading (SG-D3QN's unicycle action space;
+    with pi, the turns -pi and pi are the same heading, as there).
     """
     table = np.zeros((N_ACTIONS, 2))
-    headings = np.linspace(0, 2 * math.pi, N_HEADINGS, endpoint=False)
+    if kinematics == "unicycle":
+        headings = np.linspace(-rotation_constraint, rotation_constraint, N_HEADINGS)
+    else:
+        headings = np.linspace(0, 2 * math.pi, N_HEADINGS, endpoint=False)
     for i, h in enumerate(headings):
         for j in range(N_SPEEDS):
             speed = (j + 1) / N_SPEEDS * v_pref
             table[i * N_SPEEDS + j + 1] = (speed * math.cos(h), speed * math.sin(h))
     return table
+
+
+def sim_action_table(cfg) -> np.ndarray:
+    """:func:`action_table` of a ``SimConfig``'s robot (its v_pref, kinematics and rotation constraint)."""
+    return action_table(cfg.robot_v_pref, cfg.robot_kinematics, cfg.rotation_constraint)
 
 
 def goal_frame_to_world(velocity, robot):

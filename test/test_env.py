@@ -291,8 +291,13 @@ def _assert_same_step(b, bobs, breward, bdone, binfo, res):
     assert binfo.time[b] == res.time, b
 
 
-@pytest.mark.parametrize("cfg", [SIMPLE, COMPLEX], ids=["simple", "complex"])
-def test_batch_equals_separate_single_episodes_step_for_step(cfg):
+UNICYCLE = SimConfig.for_scenario("complex", robot_kinematics="unicycle", rotation_constraint=math.pi / 4)
+
+
+@pytest.mark.parametrize("cfg,longest", [(SIMPLE, 40), (COMPLEX, 40), (UNICYCLE, 10)],
+                         ids=["simple", "complex", "unicycle"])
+def test_batch_equals_separate_single_episodes_step_for_step(cfg, longest):
+    """(A unicycle robot under random commands collides sooner: its episodes are shorter.)"""
     B = 6
     case_ids = [0, 7, 3, 42, 11, 5]
     stop_at = [120, 9, 40, 25, 70, 3]  # the batch switches episode b off from step stop_at[b]
@@ -326,7 +331,7 @@ def test_batch_equals_separate_single_episodes_step_for_step(cfg):
             break
     assert Outcome.COLLISION in outcomes
     assert (steps_taken > 1).sum() >= 4  # the comparison covered real episodes
-    assert steps_taken.max() > 40
+    assert steps_taken.max() > longest
 
 
 def test_batch_slots_reset_mid_run_equal_fresh_single_episodes():
@@ -465,3 +470,53 @@ def test_batch_reset_to_checks_the_crowd_shape():
     small = BatchCrowdSim(SIMPLE, 2, human_num=3)
     with pytest.raises(ValueError, match="3 humans per episode"):
         small.reset("test", [0, 1])
+
+
+def test_a_unicycle_robot_turns_at_most_its_constraint_and_drives_along_its_heading():
+    cfg = SimConfig.for_scenario("simple", robot_kinematics="unicycle", rotation_constraint=math.pi / 4)
+    sim = CrowdSim(cfg)
+    obs = sim.reset("test", 0)
+    assert obs.robot[8] == cfg.robot_theta
+    # A command straight to the right (a turn of -pi/2): the robot turns by -pi/4 only, at the commanded speed.
+    res = sim.step([0.8, 0.0])
+    assert res.observation.robot[8] == pytest.approx(math.pi / 4)
+    robot = res.observation.robot
+    np.testing.assert_allclose(robot[2:4], 0.8 * np.array([math.cos(math.pi / 4), math.sin(math.pi / 4)]))
+    np.testing.assert_allclose(robot[0:2], np.array(cfg.robot_start) + robot[2:4] * cfg.time_step)
+    # A stop keeps the heading; a command within the constraint is followed exactly.
+    assert sim.step([0.0, 0.0]).observation.robot[8] == pytest.approx(math.pi / 4)
+    within = 0.5 * np.array([math.cos(math.pi / 3), math.sin(math.pi / 3)])
+    res = sim.step(within)
+    np.testing.assert_allclose(res.observation.robot[2:4], within)
+    assert res.observation.robot[8] == pytest.approx(math.pi / 3)
+    # A holonomic robot takes the same command at once and keeps its heading.
+    holo = CrowdSim(SimConfig.for_scenario("simple"))
+    holo.reset("test", 0)
+    res = holo.step([0.8, 0.0])
+    np.testing.assert_allclose(res.observation.robot[2:4], [0.8, 0.0])
+    assert res.observation.robot[8] == SimConfig().robot_theta
+
+
+def test_every_unicycle_action_is_followed_exactly():
+    from crowd_sim_node.frames import sim_action_table
+    from crowd_sim_node.kinematics import RobotKinematics
+
+    for constraint in (math.pi, math.pi / 4):
+        cfg = SimConfig.for_scenario("simple", robot_kinematics="unicycle", rotation_constraint=constraint)
+        table, kinematics = sim_action_table(cfg), RobotKinematics.of(cfg)
+        turns = np.linspace(-constraint, constraint, 16)
+        for index in range(1, 81):
+            sim = CrowdSim(cfg)
+            obs = sim.reset("test", 0)
+            wanted = kinematics.action_velocities(table[index], obs.robot)
+            res = sim.step(wanted)
+            np.testing.assert_allclose(res.observation.robot[2:4], wanted, atol=1e-12)
+            turn, want = res.observation.robot[8] - obs.robot[8], turns[(index - 1) // 5]
+            assert (math.cos(turn), math.sin(turn)) == pytest.approx((math.cos(want), math.sin(want)), abs=1e-9)
+
+
+def test_unicycle_settings_are_checked():
+    with pytest.raises(ValueError, match="robot_kinematics must be one of"):
+        SimConfig(robot_kinematics="diff")
+    with pytest.raises(ValueError, match="rotation_constraint must be in"):
+        SimConfig(robot_kinematics="unicycle", rotation_constraint=4.0)
