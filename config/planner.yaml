@@ -9,6 +9,9 @@ planner:
     scenario: simple            # scenario the model was trained for: 'simple' or 'complex'
     planning_depth: -1          # SG-DQN planning depth d; -1 = the policy's default (sg_dqn 1, dueling_dqn 0)
     planning_width: 10          # SG-DQN planning width k (actions expanded per level)
+    robot_kinematics: holonomic  # 'holonomic' (cmd_vel linear.x, linear.y) or 'unicycle' (a differential-drive
+                                 # base: linear.x and angular.z); a model trained for another robot is refused
+    rotation_constraint: 3.141592653589793  # unicycle: the largest turn in one control step, rad (the model's)
     robot_radius: 0.3           # robot radius, m
     v_pref: 1.0                 # robot preferred (and top) speed, m/s
     state_timeout: 0.5          # wall seconds without a new state after which a zero Twist is published

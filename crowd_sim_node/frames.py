@@ -16,6 +16,7 @@ import math
 
 import numpy as np
 
+from .kinematics import HOLONOMIC, RobotKinematics
 from .reward import _xp
 
 N_HEADINGS = 16
@@ -114,6 +115,15 @@ def planning_frame_to_world(velocity, robot, input_frame: str):
     if input_frame == "reference":
         return velocity
     return goal_frame_to_world(velocity, robot)
+
+
+def actions_to_world(actions, robot, input_frame: str, kinematics: RobotKinematics = HOLONOMIC):
+    """Action-table rows (..., 2) of a policy of ``input_frame`` as world-frame velocities for the world-frame robot
+    state (..., 9): a holonomic table lies in the planning frame (:func:`planning_frame_to_world`), a unicycle one
+    relative to the heading (turned by the world heading, whatever the planning frame)."""
+    if kinematics.unicycle:
+        return kinematics.action_velocities(actions, robot)
+    return planning_frame_to_world(actions, robot, input_frame)
 
 
 def translated_no_rotation(robot, humans):

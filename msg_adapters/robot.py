@@ -57,26 +57,47 @@ def _rotate(vx: float, vy: float, angle: float) -> tuple[float, float]:
     return c * vx - s * vy, s * vx + c * vy
 
 
-def velocity_to_twist(velocity, yaw: float) -> Twist:
-    """World-frame velocity (vx, vy) in m/s -> Twist in the body frame of a robot with heading ``yaw``."""
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def velocity_to_twist(velocity, yaw: float, turn_period: float | None = None) -> Twist:
+    """World-frame velocity (vx, vy) in m/s -> Twist in the body frame of a robot with heading ``yaw``.
+
+    Holonomic robot (``turn_period`` None): ``linear.x``, ``linear.y`` = the velocity in the body frame. Unicycle
+    robot (``turn_period`` = its control step, s): ``linear.x`` = the speed, ``angular.z`` = the turn to the
+    velocity's direction over one step, rad/s (a stop: zero), as a differential-drive base takes it.
+    """
     v = np.asarray(velocity, dtype=np.float64)
     if v.shape != (2,):
         raise ValueError(f"velocity must have shape (2,) (vx, vy in m/s, world frame), got {v.shape}")
     _finite(v.tolist() + [yaw], "velocity command")
     twist = Twist()
-    twist.linear.x, twist.linear.y = _rotate(float(v[0]), float(v[1]), -yaw)
+    if turn_period is None:
+        twist.linear.x, twist.linear.y = _rotate(float(v[0]), float(v[1]), -yaw)
+        return twist
+    speed = math.hypot(float(v[0]), float(v[1]))
+    if speed > 0.0:
+        twist.linear.x = speed
+        twist.angular.z = _wrap(math.atan2(float(v[1]), float(v[0])) - yaw) / turn_period
     return twist
 
 
-def twist_to_velocity(twist, yaw: float) -> np.ndarray:
+def twist_to_velocity(twist, yaw: float, turn_period: float | None = None) -> np.ndarray:
     """Body-frame Twist -> world-frame velocity (2,) in m/s for a robot with heading ``yaw``.
 
-    Only ``linear.x`` and ``linear.y`` are used: the simulated robot is holonomic and keeps its
-    heading, so ``angular.z`` (and z components) are ignored.
+    Holonomic robot (``turn_period`` None): ``linear.x`` and ``linear.y``; the robot keeps its heading, so
+    ``angular.z`` (and z components) are ignored. Unicycle robot: ``linear.x`` (>= 0: the simulated base drives
+    forward) along the heading turned by ``angular.z`` over one step of ``turn_period`` s; ``linear.y`` is ignored.
     """
-    bx, by = float(twist.linear.x), float(twist.linear.y)
-    _finite((bx, by, yaw), "Twist")
-    return np.array(_rotate(bx, by, yaw), dtype=np.float64)
+    bx, by, wz = float(twist.linear.x), float(twist.linear.y), float(twist.angular.z)
+    _finite((bx, by, wz, yaw), "Twist")
+    if turn_period is None:
+        return np.array(_rotate(bx, by, yaw), dtype=np.float64)
+    if bx < 0.0:
+        raise ValueError(f"linear.x {bx} < 0: the simulated unicycle robot drives forward only")
+    heading = yaw + wz * turn_period
+    return np.array([bx * math.cos(heading), bx * math.sin(heading)], dtype=np.float64)
 
 
 def odometry_values(robot) -> tuple[tuple[float, float], tuple[float, float, float, float], tuple[float, float]]:

@@ -195,12 +195,10 @@ def _cmd_train(args: argparse.Namespace) -> int:
         raise ValueError("give --seed N (one seed into OUT) or --seeds N [N ...] (OUT/seed_<N>/ each), not both")
     prefill_for = None
     if args.from_bags:
-        from crowd_sim_node.config import SimConfig
-
         from .ros.bag_training import prefill_from_bags
 
         def prefill_for(cfg):  # the run's config says whether terminal transitions are kept
-            return prefill_from_bags(args.from_bags, SimConfig.for_scenario(args.scenario), cfg.terminal_transitions)
+            return prefill_from_bags(args.from_bags, cfg.sim_config(), cfg.terminal_transitions)
     main_train(args.policy, args.scenario, args.seed, args.out, args.episodes, args.resume, overrides,
                progress=not args.no_progress, prefill_for=prefill_for, seeds=args.seeds)
     return 0

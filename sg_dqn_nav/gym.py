@@ -31,7 +31,8 @@ from gymnasium import spaces
 
 from crowd_sim_node.config import PHASES, SimConfig
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
-from crowd_sim_node.frames import N_ACTIONS, action_table, planning_frame_to_world, to_goal_frame
+from crowd_sim_node.frames import N_ACTIONS, actions_to_world, sim_action_table, to_goal_frame
+from crowd_sim_node.kinematics import RobotKinematics
 
 ENV_ID = "sg_dqn_nav/CrowdNav-v0"
 #: Training cases drawn by ``reset(seed=s)`` come from ids 0 .. TRAIN_CASES - 1.
@@ -67,9 +68,10 @@ class CrowdNavEnv(gymnasium.Env):
         v = self.cfg.robot_v_pref
         self.action_space = (spaces.Discrete(N_ACTIONS) if action_type == "discrete"
                              else spaces.Box(-v, v, (2,), np.float64))
-        # (81, 2) in the planning frame of action_frame: the float32 table the learned policies plan with, as
-        # SGDQNPolicy.predict sends it
-        self._actions = action_table(v).astype(np.float32).astype(np.float64)
+        # (81, 2) in the planning frame of action_frame (relative to the heading for a unicycle robot): the float32
+        # table the learned policies plan with, as their predict sends it
+        self._actions = sim_action_table(self.cfg).astype(np.float32).astype(np.float64)
+        self._kinematics = RobotKinematics.of(self.cfg)
         self._world: Observation | None = None
         self._trail: list[np.ndarray] = []
         self._phase, self._case = "train", 0
@@ -112,7 +114,7 @@ class CrowdNavEnv(gymnasium.Env):
             index = np.asarray(action)
             if index.shape != () or not np.issubdtype(index.dtype, np.integer) or not 0 <= int(index) < N_ACTIONS:
                 raise ValueError(f"action must be an integer in [0, {N_ACTIONS}), got {action!r}")
-            return planning_frame_to_world(self._actions[int(index)], robot, self.action_frame)
+            return actions_to_world(self._actions[int(index)], robot, self.action_frame, self._kinematics)
         velocity = np.asarray(action, dtype=np.float64)
         if velocity.shape != (2,) or not np.isfinite(velocity).all():
             raise ValueError(f"action must be a finite world-frame velocity (vx, vy) in m/s, got {action!r}")

@@ -49,6 +49,22 @@ def test_twist_round_trip_rotates_by_yaw(yaw):
     assert quaternion_to_yaw(type("Q", (), dict(zip("xyzw", yaw_to_quaternion(yaw))))) == pytest.approx(yaw)
 
 
+@pytest.mark.parametrize("yaw", [0.0, 1.2, -2.9])
+def test_a_unicycle_twist_is_a_speed_and_a_turn_rate_that_read_back(yaw):
+    heading = yaw + 0.5
+    v = 0.8 * np.array([math.cos(heading), math.sin(heading)])
+    twist = velocity_to_twist(v, yaw, 0.25)
+    assert twist.linear.x == pytest.approx(0.8) and twist.linear.y == 0.0
+    assert twist.angular.z == pytest.approx(0.5 / 0.25)
+    np.testing.assert_allclose(twist_to_velocity(twist, yaw, 0.25), v, atol=1e-12)
+    stop = velocity_to_twist([0.0, 0.0], yaw, 0.25)
+    assert (stop.linear.x, stop.angular.z) == (0.0, 0.0)
+    backwards = velocity_to_twist(v, yaw, 0.25)
+    backwards.linear.x = -0.3
+    with pytest.raises(ValueError, match="drives forward only"):
+        twist_to_velocity(backwards, yaw, 0.25)
+
+
 def test_twist_serialized_by_rclpy_reads_back():
     from geometry_msgs.msg import Twist
 

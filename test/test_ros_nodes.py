@@ -95,6 +95,34 @@ def test_planner_runs_the_value_baselines_from_their_checkpoints(context, tmp_pa
     np.testing.assert_allclose(twist_to_velocity(twist, math.pi / 2), expected, atol=1e-6)
 
 
+def test_a_unicycle_planner_commands_a_speed_and_a_turn_its_model_chose(context, tmp_path):
+    from sg_dqn_nav.methods import make_learner
+    from sg_dqn_nav.training.train import policy_train_config
+
+    sim = SimConfig.for_scenario("simple", robot_kinematics="unicycle", rotation_constraint=math.pi / 4)
+    robot_kind = {"robot_kinematics": "unicycle", "rotation_constraint": math.pi / 4}
+    cfg = policy_train_config("sg_dqn", "simple", 5, robot_kind)
+    model = make_learner("sg_dqn", cfg, sim, [5]).save_seed_checkpoint(0, tmp_path / "u.pt", sim, {})
+    refused = _planner(context, policy="sg_dqn", model=str(model), require_policy=False)
+    assert refused.policy is None and "unicycle" in refused.policy_error  # a holonomic node refuses the model
+    refused.destroy_node()
+    planner = _planner(context, policy="sg_dqn", model=str(model), lockstep=True, **robot_kind)
+    probe = StateProbe(context=context)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    answer = probe.next_command()
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)
+    twist = spin_future(executor, answer, what="a command")
+    from msg_adapters import humans_to_pointcloud, robot_to_odometry
+
+    robot = odometry_to_robot(robot_to_odometry(ROBOT, 0), ROBOT[5:7], 0.3, 1.0)
+    humans, _ = pointcloud_to_humans(humans_to_pointcloud(HUMANS, 0))
+    expected = make_policy("sg_dqn", sim, str(model)).predict(robot, humans)
+    assert twist.linear.y == 0.0 and abs(twist.angular.z) * 0.25 <= math.pi / 4 + 1e-6
+    np.testing.assert_allclose(twist_to_velocity(twist, ROBOT[8], 0.25), expected, atol=1e-6)
+
+
 def test_planner_answers_each_stamp_once_and_waits_for_the_goal(context):
     planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
     executor = executor_with(context, planner, probe)
@@ -243,6 +271,27 @@ def test_sim_steps_on_a_command(context):
     step = probe.steps[0]
     assert (step.step, step.case_id, step.outcome, step.time) == (1, 0, "running", 0.25)
     assert step.reward == pytest.approx(0.1 * (8.0 - math.hypot(0.1, 7.8)), abs=1e-12)  # progress only
+
+
+def test_a_unicycle_simulator_reads_a_speed_and_a_turn_rate(context):
+    from rclpy.node import Node
+
+    from msg_adapters import velocity_to_twist
+
+    sim = CrowdSimNode(context=context, parameter_overrides=params(
+        lockstep=True, episodes=1, cmd_timeout=5.0, sim="robot_kinematics=unicycle;rotation_constraint=0.7"))
+    probe = _SimProbe(Node("sim_probe", context=context))
+    executor = executor_with(context, sim, probe.node)
+    spin_until(executor, lambda: len(probe.odom) == 1 and probe.cmd.get_subscription_count() == 1,
+               what="the first state")
+    start = odometry_to_robot(probe.odom[0], (0, 4), 0.3, 1.0)
+    command = velocity_to_twist(0.6 * np.array([math.cos(start[8] + 0.5), math.sin(start[8] + 0.5)]), start[8], 0.25)
+    command.linear.y = 0.3  # a differential-drive base has no sideways velocity: ignored
+    probe.cmd.publish(command)
+    spin_until(executor, lambda: len(probe.odom) == 2, what="one step")
+    after = odometry_to_robot(probe.odom[1], (0, 4), 0.3, 1.0)
+    assert after[8] == pytest.approx(start[8] + 0.5)  # turned by angular.z over the step
+    np.testing.assert_allclose(after[2:4], 0.6 * np.array([math.cos(after[8]), math.sin(after[8])]), atol=1e-9)
 
 
 def test_a_shutdown_while_the_simulator_flushes_is_not_an_error():

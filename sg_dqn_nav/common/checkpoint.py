@@ -23,12 +23,15 @@ MODELS_DIR = Path(__file__).resolve().parents[1] / "models"
 """The shipped models, ``sg_dqn_nav/models/<policy>_<scenario>.pt``."""
 
 
-def action_space_spec(v_pref: float, input_frame: str = "goal") -> dict:
+def action_space_spec(sim_config: SimConfig, input_frame: str = "goal") -> dict:
     """The action table's description in a checkpoint; its ``frame`` says what the headings are relative to (the
-    goal direction, or the episode frame's axes)."""
-    return {"n_actions": N_ACTIONS, "n_headings": N_HEADINGS, "n_speeds": N_SPEEDS, "v_pref": v_pref,
+    goal direction, the episode frame's axes, or a unicycle robot's heading)."""
+    spec = {"n_actions": N_ACTIONS, "n_headings": N_HEADINGS, "n_speeds": N_SPEEDS, "v_pref": sim_config.robot_v_pref,
             "speeds": "linear", "order": "index = heading * 5 + speed + 1, 0 = stop",
             "frame": CHECKPOINT_FRAMES[input_frame]}
+    if sim_config.robot_kinematics == "unicycle":  # (holonomic checkpoints predate the key and need none)
+        spec.update(frame="heading", kinematics="unicycle", rotation_constraint=sim_config.rotation_constraint)
+    return spec
 
 
 def code_version() -> str:
@@ -57,9 +60,23 @@ def checkpoint_header(sim_config: SimConfig, input_frame: str = "goal") -> dict:
         "format": CHECKPOINT_FORMAT,
         "code_version": code_version(),
         "frame": CHECKPOINT_FRAMES[input_frame],
-        "action_space": action_space_spec(sim_config.robot_v_pref, input_frame),
+        "action_space": action_space_spec(sim_config, input_frame),
         "sim_config": sim_config.to_dict(),
     }
+
+
+def _same_robot(a: SimConfig, b: SimConfig) -> bool:
+    """The same kinematics (for a unicycle, the same rotation constraint to 1e-3 rad: '0.785' is pi/4)."""
+    if a.robot_kinematics != b.robot_kinematics:
+        return False
+    return a.robot_kinematics != "unicycle" or abs(a.rotation_constraint - b.rotation_constraint) < 1e-3
+
+
+def robot_of(sim_config: SimConfig) -> str:
+    """A robot's kinematics in words: 'holonomic', or 'unicycle (turns up to 0.785 rad a step)'."""
+    if sim_config.robot_kinematics == "unicycle":
+        return f"unicycle (turns up to {sim_config.rotation_constraint:.4f} rad a step)"
+    return sim_config.robot_kinematics
 
 
 def write_checkpoint(path: str | Path, payload: dict) -> Path:
@@ -78,10 +95,11 @@ def weights(module: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().clone() for k, v in module.state_dict().items()}
 
 
-def read_checkpoint(path: str | Path, expect_scenario: str | None = None) -> tuple[dict, SimConfig]:
+def read_checkpoint(path: str | Path, expect_scenario: str | None = None,
+                    expect_robot: SimConfig | None = None) -> tuple[dict, SimConfig]:
     """The raw content of a learned policy's checkpoint and its simulator config, after the checks every
-    checkpoint must pass (readable, our format, our frame and action space, the expected scenario); a
-    ValueError says which failed."""
+    checkpoint must pass (readable, our format, our frame and action space, the expected scenario, and the robot
+    kinematics of ``expect_robot``, the simulator or node that would run it); a ValueError says which failed."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
@@ -97,9 +115,12 @@ def read_checkpoint(path: str | Path, expect_scenario: str | None = None) -> tup
         raise ValueError(f"{path} was trained in frame {data.get('frame')!r} with input frame {input_frame!r}; this "
                          f"code reads the frames {CHECKPOINT_FRAMES}")
     sim_cfg = SimConfig.from_dict(data["sim_config"])
-    want = action_space_spec(sim_cfg.robot_v_pref, input_frame)
+    want = action_space_spec(sim_cfg, input_frame)
     if data.get("action_space") != want:
         raise ValueError(f"{path} has action space {data.get('action_space')}, expected {want}")
+    if expect_robot is not None and not _same_robot(sim_cfg, expect_robot):
+        raise ValueError(f"{path} was trained for a {robot_of(sim_cfg)} robot, not this {robot_of(expect_robot)} one "
+                         f"(set robot_kinematics / rotation_constraint to the model's)")
     if expect_scenario is not None and sim_cfg.scenario != expect_scenario:
         raise ValueError(f"{path} was trained on the {sim_cfg.scenario!r} scenario, not {expect_scenario!r} "
                          f"(pass the matching --model or --scenario)")

@@ -7,7 +7,8 @@ import warnings
 import numpy as np
 import torch
 
-from crowd_sim_node.frames import planning_frame_to_world, to_planning_frame
+from crowd_sim_node.frames import actions_to_world, to_planning_frame
+from crowd_sim_node.kinematics import RobotKinematics
 
 from .policy import EpisodeFrameTracker, validate_state
 
@@ -97,6 +98,11 @@ class TracedDecisionPolicy:
     _episode: EpisodeFrameTracker | None = None
 
     @property
+    def kinematics(self) -> RobotKinematics:
+        """The robot the checkpoint was trained for (a unicycle's actions are relative to its heading)."""
+        return RobotKinematics.of(self.checkpoint.sim_config)
+
+    @property
     def episode_frame(self) -> EpisodeFrameTracker:
         """The episode frame every decision is made in (:class:`sg_dqn_nav.common.policy.EpisodeFrameTracker`); a
         model that does not read the heading gets its training's constant heading there."""
@@ -132,5 +138,5 @@ class TracedDecisionPolicy:
         h = torch.as_tensor(humans, dtype=torch.float32)[None]
         action = int(self._plan_world(r, h).item())
         self.last_action = action
-        velocity = planning_frame_to_world(self._actions_float64[action], robot, self.input_frame)
+        velocity = actions_to_world(self._actions_float64[action], robot, self.input_frame, self.kinematics)
         return np.asarray(self.episode_frame.velocity_to_world(velocity), dtype=np.float64)

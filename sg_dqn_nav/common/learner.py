@@ -13,6 +13,7 @@ from pathlib import Path
 import torch
 
 from crowd_sim_node.config import SimConfig
+from crowd_sim_node.kinematics import RobotKinematics
 
 from .layers import unstack_seed
 from .optim import SeedAdam
@@ -40,6 +41,8 @@ class SeedStackLearner:
         self.seeds = len(self.seed_list)
         self.input_frame = train_cfg.input_frame
         self.step_discount = sim_cfg.step_discount(train_cfg.gamma)
+        self.kinematics = RobotKinematics.of(sim_cfg)
+        """The robot's; a unicycle robot's networks read its heading (``use_heading``)."""
 
     # ------------------------------------------------------------------------------ what a method supplies
     def networks(self) -> list[torch.nn.Module]:

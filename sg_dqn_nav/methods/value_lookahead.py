@@ -28,7 +28,8 @@ import torch
 from torch import nn
 
 from crowd_sim_node.config import RewardConfig, SimConfig
-from crowd_sim_node.frames import action_table, to_planning_frame
+from crowd_sim_node.frames import sim_action_table, to_planning_frame
+from crowd_sim_node.kinematics import HOLONOMIC, RobotKinematics
 
 from ..common.checkpoint import (checkpoint_header, checkpoint_policy, read_checkpoint, shipped_model, weights,
                                  write_checkpoint)
@@ -157,10 +158,12 @@ class OneStepLookahead:
     def __init__(self, value_net, predictor, actions: torch.Tensor, reward: RewardConfig, discount: float,
                  time_step: float, terminal_mask: bool = False,
                  human_features: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
-                 input_frame: str = "goal") -> None:
+                 input_frame: str = "goal", kinematics: RobotKinematics = HOLONOMIC) -> None:
         self.value_net, self.predictor = value_net, predictor
         self.input_frame = input_frame
         """States and actions are in the planning frame of this input frame (``crowd_sim_node.frames``)."""
+        self.kinematics = kinematics
+        """The robot's (a unicycle's actions are relative to its heading)."""
         self.actions, self.reward = actions, reward
         self.discount, self.time_step, self.terminal_mask = discount, time_step, terminal_mask
         self.human_features = human_features
@@ -175,8 +178,9 @@ class OneStepLookahead:
             next_humans = constant_velocity(humans, dt)
         else:
             next_humans = self.predictor(robot, humans, mask)
-        reward, r2, h2, m2 = candidate_steps(robot, humans, mask, next_humans, self.actions[None].expand(B, A, 2),
-                                             self.reward, dt, self.input_frame)
+        velocities = self.kinematics.action_velocities(self.actions[None].expand(B, A, 2), robot[:, None, :])
+        reward, r2, h2, m2 = candidate_steps(robot, humans, mask, next_humans, velocities, self.reward, dt,
+                                             self.input_frame, self.kinematics)
         if self.human_features is not None:
             # Features of the humans alone (rotation and translation invariant): one per state serves its candidates.
             features = self.human_features(next_humans, mask).repeat_interleave(A, dim=0)
@@ -231,10 +235,10 @@ def save_value_checkpoint(path: str | Path, value_net: nn.Module, predictor: nn.
 
 
 def load_value_checkpoint(path: str | Path, expect_scenario: str | None = None,
-                          expect_policy: str | None = None) -> ValueCheckpoint:
+                          expect_policy: str | None = None, expect_robot: SimConfig | None = None) -> ValueCheckpoint:
     """Load an LM-SARL / MP-RGL checkpoint; a ValueError says why one does not fit (another policy's file,
     another scenario, other sizes)."""
-    data, sim_cfg = read_checkpoint(path, expect_scenario)
+    data, sim_cfg = read_checkpoint(path, expect_scenario, expect_robot)
     policy = checkpoint_policy(data)
     if policy not in VALUE_POLICIES:
         raise ValueError(f"{path} was trained as {policy!r}, not as a value baseline {VALUE_POLICIES}: "
@@ -265,12 +269,12 @@ def load_value_checkpoint(path: str | Path, expect_scenario: str | None = None,
 def make_lookahead(value_net: nn.Module, predictor: nn.Module | None, sim: SimConfig, cfg: ValueModelConfig,
                    terminal_mask: bool = False) -> OneStepLookahead:
     """The lookahead the method ``cfg.policy`` decides with (training, validation, evaluation alike)."""
-    actions = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
+    actions = torch.as_tensor(sim_action_table(sim), dtype=torch.float32)
     features = value_method(cfg.policy).human_features
     return OneStepLookahead(value_net, predictor, actions, sim.reward,
                             discount=sim.step_discount(), time_step=sim.time_step, terminal_mask=terminal_mask,
                             human_features=None if features is None else functools.partial(features, cfg=cfg),
-                            input_frame=cfg.input_frame)
+                            input_frame=cfg.input_frame, kinematics=RobotKinematics.of(sim))
 
 
 class _WorldFrameLookahead(nn.Module):
@@ -306,9 +310,10 @@ class ValueLookaheadPolicy(TracedDecisionPolicy):
         self.last_action: int | None = None
 
     @classmethod
-    def from_file(cls, path: str | Path, expect_scenario: str | None = None,
-                  expect_policy: str | None = None, terminal_mask: bool = False) -> "ValueLookaheadPolicy":
-        return cls(load_value_checkpoint(path, expect_scenario, expect_policy), terminal_mask=terminal_mask)
+    def from_file(cls, path: str | Path, expect_scenario: str | None = None, expect_policy: str | None = None,
+                  terminal_mask: bool = False, expect_robot: SimConfig | None = None) -> "ValueLookaheadPolicy":
+        return cls(load_value_checkpoint(path, expect_scenario, expect_policy, expect_robot),
+                   terminal_mask=terminal_mask)
 
     @torch.no_grad()
     def attention(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
@@ -327,7 +332,7 @@ def value_policy(parts: ValueMethod, cfg: SimConfig, model: str | Path | None = 
                          f"--planning-depth / --planning-width")
     return ValueLookaheadPolicy.from_file(model or shipped_model(cfg.scenario, parts.name),
                                           expect_scenario=cfg.scenario, expect_policy=parts.name,
-                                          terminal_mask=bool(terminal_mask))
+                                          terminal_mask=bool(terminal_mask), expect_robot=cfg)
 
 
 # ---------------------------------------------------------------------------------------------------
@@ -345,7 +350,8 @@ class ValueLearner(SeedStackLearner):
     def __init__(self, train_cfg, sim_cfg: SimConfig, seeds: list[int]) -> None:
         super().__init__(train_cfg, sim_cfg, seeds)
         S = self.seeds
-        self.model_cfg = ValueModelConfig(policy=self.name, input_frame=train_cfg.input_frame)
+        self.model_cfg = ValueModelConfig(policy=self.name, input_frame=train_cfg.input_frame,
+                                          use_heading=self.kinematics.unicycle)
         self.parts = parts = value_method(self.name)
         values, predictors = [], []
         for seed in seeds:

@@ -59,6 +59,9 @@ def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None, inpu
     ep = read_bag(path, trajectory=True)
     record = ep.record()  # raises if steps are missing or disagree with the episode report
     cfg = sim_cfg or SimConfig.for_scenario(ep.metadata.get("scenario", "simple"))
+    if cfg.robot_kinematics != "holonomic":
+        raise ValueError(f"bag transitions are read for a holonomic robot (a bag has no headings); this robot is "
+                         f"{cfg.robot_kinematics}")
     T = len(record.rewards)
     # A lockstep simulator may resend an unanswered state: keep the first message of every stamp.
     odom_keep = _first_per_stamp(ep.stamps_ns)

@@ -55,7 +55,7 @@ from geometry_msgs.msg import Twist
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from crowd_sim_node.config import SCENARIOS, TIME_STEP, SimConfig
+from crowd_sim_node.config import KINEMATICS, SCENARIOS, TIME_STEP, SimConfig
 from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans, pose_stamped_to_goal,
                           status_to_diagnostic_array, time_to_ns, velocity_to_twist)
 from msg_adapters import topics as T
@@ -96,6 +96,11 @@ class PlannerNodeSettings:
     """SG-DQN planning depth d; -1 = the policy's default (sg_dqn 1, dueling_dqn 0)"""
     planning_width: int = PlannerConfig.width
     """SG-DQN planning width k (actions expanded per level)"""
+    robot_kinematics: str = "holonomic"
+    """'holonomic' (cmd_vel linear.x, linear.y) or 'unicycle' (a differential-drive base: linear.x and angular.z);
+    a model trained for another robot is refused"""
+    rotation_constraint: float = math.pi
+    """unicycle: the largest turn in one control step, rad (the model's)"""
     robot_radius: float = 0.3
     """robot radius, m"""
     v_pref: float = 1.0
@@ -115,6 +120,9 @@ class PlannerNodeSettings:
     def __post_init__(self) -> None:
         require_one_of("policy", self.policy, POLICY_CHOICES)
         require_one_of("scenario", self.scenario, SCENARIOS)
+        require_one_of("robot_kinematics", self.robot_kinematics, KINEMATICS)
+        if not 0.0 < self.rotation_constraint <= math.pi:
+            raise ValueError(f"rotation_constraint must be in (0, pi] rad, got {self.rotation_constraint}")
         if self.planning_depth < -1:
             raise ValueError(f"planning_depth must be >= -1, got {self.planning_depth}")
         for name in ("planning_width", "robot_radius", "v_pref", "state_timeout", "threads"):
@@ -130,10 +138,12 @@ class PolicyUnavailable(RuntimeError):
 
 
 def build_policy(name: str, scenario: str, model: str, planning_depth: int, planning_width: int,
-                 robot_radius: float, v_pref: float):
+                 robot_radius: float, v_pref: float, robot_kinematics: str = "holonomic",
+                 rotation_constraint: float = math.pi):
     """:func:`sg_dqn_nav.methods.make_policy` with the node's parameters (planning arguments are
     passed only if this build's ``make_policy`` takes them)."""
-    cfg = SimConfig.for_scenario(scenario, robot_radius=robot_radius, robot_v_pref=v_pref)
+    cfg = SimConfig.for_scenario(scenario, robot_radius=robot_radius, robot_v_pref=v_pref,
+                                 robot_kinematics=robot_kinematics, rotation_constraint=rotation_constraint)
     accepted = inspect.signature(make_policy).parameters
     kwargs = {}
     if method(name).learned:
@@ -150,6 +160,8 @@ class PlannerNode(Node):
     def __init__(self, **kwargs) -> None:
         super().__init__("planner", **kwargs)
         self.p = p = declare_params_or_destroy(self, PARAMS)
+        self._turn_period = CONTROL_PERIOD_S if p.robot_kinematics == "unicycle" else None
+        """A unicycle robot is commanded linear.x and angular.z over one control step (msg_adapters.robot)."""
         self.latencies_ms: list[float] = []
         """Wall time from the arrival of the completing state message to the publish, per decision."""
         self.policy = None
@@ -162,7 +174,7 @@ class PlannerNode(Node):
 
                 torch.set_num_threads(p.threads)
             self.policy = build_policy(p.policy, p.scenario, p.model, p.planning_depth, p.planning_width,
-                                       p.robot_radius, p.v_pref)
+                                       p.robot_radius, p.v_pref, p.robot_kinematics, p.rotation_constraint)
             warm_up = getattr(self.policy, "warm_up", None)
             if warm_up is not None:  # every decision path built before "ready": no crowd size pays a build
                 t0 = time.perf_counter()
@@ -320,7 +332,7 @@ class PlannerNode(Node):
             speed = float(np.hypot(*velocity))
             if speed > self.p.v_pref:
                 velocity = velocity * (self.p.v_pref / speed)
-            twist = velocity_to_twist(velocity, float(robot[8]))
+            twist = velocity_to_twist(velocity, float(robot[8]), self._turn_period)
         except Exception as exc:  # noqa: BLE001 - a bad state or a failing policy must stop the robot
             self.get_logger().error(f"cannot plan ({type(exc).__name__}: {exc}): zero velocity",
                                     throttle_duration_sec=1.0)

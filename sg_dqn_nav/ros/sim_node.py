@@ -147,6 +147,8 @@ class CrowdSimNode(Node):
         self.p = p = declare_params_or_destroy(self, PARAMS)
         self.cfg = sim_config_with(p.scenario, _sim_settings(p.sim), "sim")
         self.sim = CrowdSim(self.cfg)
+        self._turn_period = self.cfg.time_step if self.cfg.robot_kinematics == "unicycle" else None
+        """A unicycle robot reads /cmd_vel as linear.x and angular.z over one step (msg_adapters.robot)."""
         self.dt_ns = int(round(self.cfg.time_step * 1e9))
         self.done = Future()
         """Completes with the exit code (0 after the last episode, 1 if the subscribers never came)."""
@@ -199,7 +201,7 @@ class CrowdSimNode(Node):
         if self._obs is None or self.done.done():
             return
         try:
-            velocity = twist_to_velocity(msg, float(self._obs.robot[8]))
+            velocity = twist_to_velocity(msg, float(self._obs.robot[8]), self._turn_period)
         except ValueError as exc:
             self.get_logger().warn(f"ignoring /cmd_vel: {exc}; using zero velocity", throttle_duration_sec=1.0)
             velocity = np.zeros(2)

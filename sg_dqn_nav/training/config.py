@@ -6,9 +6,10 @@ Torch-free on purpose: the command line builds its flags from :class:`TrainConfi
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 
-from crowd_sim_node.config import GAMMA
+from crowd_sim_node.config import GAMMA, SimConfig
 
 from ..common.registry import LEARNED_POLICIES, method
 from ..common.settings import PlannerConfig, Q_NETWORK_FORMS, check_choices, check_input_frame, upgrade_settings
@@ -87,6 +88,10 @@ class TrainConfig:
     """'residual' (next = current + head) or 'absolute' (the code's direct prediction); ModelConfig."""
     replay_sampling: str = "uniform"
     """One of :data:`REPLAY_SAMPLINGS`."""
+    robot_kinematics: str = "holonomic"
+    """The robot trained for (``SimConfig.robot_kinematics``): 'holonomic' (the paper's) or 'unicycle'."""
+    rotation_constraint: float = math.pi
+    """Its largest turn a step, rad (``SimConfig.rotation_constraint``; unicycle only)."""
 
     def __post_init__(self) -> None:
         if self.policy not in LEARNED_POLICIES:
@@ -96,6 +101,7 @@ class TrainConfig:
         changed = [name for name, choices in Q_NETWORK_FORMS.items() if getattr(self, name) != choices[0]]
         if changed and method(self.policy).learns != "Q":
             raise ValueError(f"{', '.join(changed)} shape the Q networks (sg_dqn, dueling_dqn), not {self.policy}")
+        self.sim_config()  # the robot settings are checked where they live
         for name in ("episodes", "batch_size", "target_update_episodes", "val_interval", "val_cases",
                      "parallel_envs", "threads", "replay_capacity"):
             if getattr(self, name) < 1:
@@ -104,11 +110,16 @@ class TrainConfig:
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
+    def sim_config(self) -> SimConfig:
+        """The simulator a run trains in: its scenario with its robot."""
+        return SimConfig.for_scenario(self.scenario, robot_kinematics=self.robot_kinematics,
+                                      rotation_constraint=self.rotation_constraint)
+
 
 #: Settings added after runs had saved their configs, each with the value that reproduces those runs: a saved
 #: config without the key was trained with that value (a resume or an archived sweep seed reads it so).
 ADDED_SETTINGS = {"input_frame": "goal", **{name: choices[0] for name, choices in Q_NETWORK_FORMS.items()},
-                  "replay_sampling": "uniform"}
+                  "replay_sampling": "uniform", "robot_kinematics": "holonomic", "rotation_constraint": math.pi}
 
 def with_added_settings(saved: dict) -> dict:
     """A saved TrainConfig dict under today's names (:data:`RENAMED_SETTINGS`), completed with

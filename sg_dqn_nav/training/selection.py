@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from crowd_sim_node.config import GAMMA
-from crowd_sim_node.frames import planning_frame_to_world, to_planning_frame
+from crowd_sim_node.frames import actions_to_world, to_planning_frame
 from crowd_sim_node.metrics import compute_metrics
 
 from ..common.checkpoint import checkpoint_policy, read_checkpoint
@@ -29,12 +29,13 @@ def make_batch_policy(decision, planning_actions: torch.Tensor):
     """World-frame batched policy for validation: (robot (B, 9), humans (B, N, 5)) -> (B, 2).
 
     :param decision: a learned policy's ``batch_decision`` (the SG-DQN planner, a one-step lookahead): its
-        ``plan_batch`` decides planning-frame states of its ``input_frame``, in which ``planning_actions`` lie."""
+        ``plan_batch`` decides planning-frame states of its ``input_frame``, with ``planning_actions`` its action
+        table for its robot's ``kinematics``."""
     def policy(robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
         rg, hg = to_planning_frame(torch.as_tensor(robot, dtype=torch.float32),
                                    torch.as_tensor(humans, dtype=torch.float32), decision.input_frame)
         a = decision.plan_batch(rg, hg, torch.ones(hg.shape[:2], dtype=torch.bool))
-        return planning_frame_to_world(planning_actions[a].double().numpy(), robot, decision.input_frame)
+        return actions_to_world(planning_actions[a].double().numpy(), robot, decision.input_frame, decision.kinematics)
     return policy
 
 

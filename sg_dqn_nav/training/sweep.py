@@ -142,6 +142,7 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
 
     from crowd_sim_node.config import SimConfig
 
+    from ..common.checkpoint import read_checkpoint
     from ..evaluate import evaluate
     from ..methods import make_policy
     from .selection import select_checkpoint
@@ -157,7 +158,9 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
             return {"skipped": True, "test": _metrics_of(previous), **previous}
     t0 = time.perf_counter()
     winner, candidates = select_checkpoint(folder, val_cases=val_cases, top=top)
-    cfg = SimConfig.for_scenario(scenario)
+    robot = read_checkpoint(winner.path)[1]  # the robot the seed was trained for
+    cfg = SimConfig.for_scenario(scenario, robot_kinematics=robot.robot_kinematics,
+                                 rotation_constraint=robot.rotation_constraint)
     metrics, _ = evaluate(make_policy(policy, cfg, winner.path), cfg, first_case=0, cases=test_cases, progress=False)
     # The fields of an `sg-dqn-nav evaluate --json` output (so `table --results` reads this file as it is), then
     # where the model came from: the seed, the selection (every re-validated candidate) and this task's spec.

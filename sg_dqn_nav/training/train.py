@@ -32,7 +32,7 @@ import torch
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.env import BatchCrowdSim, Outcome
-from crowd_sim_node.frames import N_ACTIONS, planning_frame_to_world, to_planning_frame
+from crowd_sim_node.frames import N_ACTIONS, actions_to_world, to_planning_frame
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, discounted_return_per_step
 
 from ..common.checkpoint import read_checkpoint
@@ -209,8 +209,8 @@ def validate_seeds(learner: SeedStackLearner, sim_cfg: SimConfig, phase: str,
         obs = sims.observe()
         actions = learner.greedy(*_planning_frame_stacks(obs.robot, obs.humans, S, learner.input_frame)).reshape(-1)
         live = ~sims.done
-        velocity = planning_frame_to_world(learner.planning_actions[actions].double().numpy(), obs.robot,
-                                           learner.input_frame)
+        velocity = actions_to_world(learner.planning_actions[actions].double().numpy(), obs.robot,
+                                    learner.input_frame, learner.kinematics)
         _, reward, done, info = sims.step(velocity, active=live)
         for b in np.flatnonzero(live):
             rewards[b].append(float(reward[b]))
@@ -262,7 +262,7 @@ class SeedGroupTrainer:
         for run in self.runs:
             run.out.mkdir(parents=True, exist_ok=True)
         torch.set_num_threads(cfg.threads)
-        self.sim_cfg = sim_cfg or SimConfig.for_scenario(cfg.scenario)
+        self.sim_cfg = sim_cfg or cfg.sim_config()
         self.learner = make_learner(cfg.policy, cfg, self.sim_cfg, seeds)
         self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S, self.learner.target_width,
                                    cfg.input_frame)
@@ -333,8 +333,8 @@ class SeedGroupTrainer:
                     if live[b]:
                         explore = run.explore_rng.random() < got.epsilon[j]
                         action[b] = run.explore_rng.integers(N_ACTIONS) if explore else greedy[s, j]
-            velocity = planning_frame_to_world(learner.planning_actions[action].double().numpy(), obs.robot,
-                                               learner.input_frame)
+            velocity = actions_to_world(learner.planning_actions[action].double().numpy(), obs.robot,
+                                        learner.input_frame, learner.kinematics)
             next_obs, reward, done, info = sims.step(velocity, active=live)
             terminal = (info.outcome == Outcome.SUCCESS) | (info.outcome == Outcome.COLLISION)
             keep = live if cfg.terminal_transitions else (live & ~done)

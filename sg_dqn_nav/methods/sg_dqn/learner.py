@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 
 from crowd_sim_node.config import SimConfig
-from crowd_sim_node.frames import N_ACTIONS, action_table
+from crowd_sim_node.frames import N_ACTIONS, sim_action_table
 
 from ...common.layers import stack_seeds, unstack_seed
 from ...common.learner import SeedStackLearner, model_loss
@@ -60,7 +60,7 @@ class QLearner(SeedStackLearner):
     def __init__(self, train_cfg, sim_cfg: SimConfig, seeds: list[int], planning_depth: int) -> None:
         super().__init__(train_cfg, sim_cfg, seeds)
         S = self.seeds
-        self.model_cfg = ModelConfig.for_training(train_cfg)
+        self.model_cfg = ModelConfig.for_training(train_cfg, use_heading=self.kinematics.unicycle)
         if self.model_cfg.dueling_mean == "batch":
             self.target_width = 0
         q, target, env = [], [], []
@@ -79,14 +79,14 @@ class QLearner(SeedStackLearner):
             self.env_model.requires_grad_(False)
         trained = [self.q_net] + ([self.env_model] if self.uses_env_model else [])
         self.optimizer = SeedAdam(trained, S, train_cfg.learning_rate)
-        self.planning_actions = torch.as_tensor(action_table(sim_cfg.robot_v_pref), dtype=torch.float32)
+        self.planning_actions = torch.as_tensor(sim_action_table(sim_cfg), dtype=torch.float32)
         self.planner = RolloutPlanner(
             SeedsFlattened(self.q_net, S),
             SeedsFlattened(self.env_model, S) if planning_depth > 0 else None,
             self.planning_actions, sim_cfg.reward,
             PlannerConfig(depth=planning_depth, width=train_cfg.planning_width, discount=self.step_discount,
                           time_step=sim_cfg.time_step, terminal_mask=planner_terminal_mask(self.model_cfg)),
-            self.input_frame)
+            self.input_frame, self.kinematics)
 
     def networks(self) -> list[torch.nn.Module]:
         return [self.q_net, self.env_model]

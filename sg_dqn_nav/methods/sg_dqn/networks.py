@@ -82,10 +82,11 @@ class ModelConfig:
         check_choices(self, Q_NETWORK_FORMS)
 
     @classmethod
-    def for_training(cls, train_cfg) -> "ModelConfig":
-        """The networks a :class:`sg_dqn_nav.training.config.TrainConfig` trains (its input frame and form switches)."""
+    def for_training(cls, train_cfg, use_heading: bool = False) -> "ModelConfig":
+        """The networks a :class:`sg_dqn_nav.training.config.TrainConfig` trains (its input frame and form switches);
+        ``use_heading`` for a robot whose actions depend on its heading (a unicycle)."""
         return cls(attention_hidden=train_cfg.attention_hidden, input_frame=train_cfg.input_frame,
-                   **{name: getattr(train_cfg, name) for name in Q_NETWORK_FORMS})
+                   use_heading=use_heading, **{name: getattr(train_cfg, name) for name in Q_NETWORK_FORMS})
 
     def to_dict(self) -> dict:
         return asdict(self)

@@ -19,6 +19,7 @@ from __future__ import annotations
 import torch
 
 from crowd_sim_node.config import RewardConfig
+from crowd_sim_node.kinematics import HOLONOMIC, RobotKinematics
 
 from ...common.settings import PlannerConfig
 from ...common.successors import candidate_steps
@@ -37,14 +38,17 @@ class RolloutPlanner:
     refinement."""
 
     def __init__(self, q_net: DuelingQNetwork, env_model: EnvironmentModel | None,
-                 actions: torch.Tensor, reward: RewardConfig, cfg: PlannerConfig, input_frame: str = "goal") -> None:
+                 actions: torch.Tensor, reward: RewardConfig, cfg: PlannerConfig, input_frame: str = "goal",
+                 kinematics: RobotKinematics = HOLONOMIC) -> None:
         """:param actions: (81, 2) action velocities in the planning frame of ``input_frame``, m/s.
         :param input_frame: states come (and successors are formed) in its planning frame
-            (``crowd_sim_node.frames.to_planning_frame``)."""
+            (``crowd_sim_node.frames.to_planning_frame``).
+        :param kinematics: the robot's (a unicycle's ``actions`` are relative to its heading)."""
         if cfg.depth > 0 and env_model is None:
             raise ValueError("planning depth > 0 needs an environment model")
         self.q_net, self.env_model = q_net, env_model
         self.input_frame = input_frame
+        self.kinematics = kinematics
         self.actions = actions
         self.reward, self.cfg = reward, cfg
 
@@ -55,8 +59,9 @@ class RolloutPlanner:
         """Top-``width`` candidates of each state and their predicted successors (goal frame of s)."""
         top_q, top_a = torch.topk(q, width, dim=1)  # (B, k)
         next_humans = self.env_model(robot, humans, mask)  # (B, N, 5), one prediction per state
-        reward, r2, h2, m2 = candidate_steps(robot, humans, mask, next_humans, self.actions[top_a], self.reward,
-                                             self.cfg.time_step, self.input_frame)
+        velocities = self.kinematics.action_velocities(self.actions[top_a], robot[:, None, :])
+        reward, r2, h2, m2 = candidate_steps(robot, humans, mask, next_humans, velocities, self.reward,
+                                             self.cfg.time_step, self.input_frame, self.kinematics)
         done = reward.collision | reward.reached_goal
         return top_q, top_a, reward.reward, done, r2, h2, m2
 

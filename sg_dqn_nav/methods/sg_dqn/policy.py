@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from crowd_sim_node.config import SimConfig
-from crowd_sim_node.frames import action_table, to_planning_frame
+from crowd_sim_node.frames import sim_action_table, to_planning_frame
 
 from ...common.checkpoint import (checkpoint_header, checkpoint_policy, read_checkpoint, shipped_model, weights,
                                   write_checkpoint)
@@ -44,9 +44,10 @@ def save_checkpoint(path: str | Path, q_net: DuelingQNetwork, env_model: Environ
     })
 
 
-def load_checkpoint(path: str | Path, expect_scenario: str | None = None) -> Checkpoint:
+def load_checkpoint(path: str | Path, expect_scenario: str | None = None,
+                    expect_robot: SimConfig | None = None) -> Checkpoint:
     """Load an SG-DQN / dueling-DQN checkpoint, refusing one that does not fit with a ValueError that says why."""
-    data, sim_cfg = read_checkpoint(path, expect_scenario)
+    data, sim_cfg = read_checkpoint(path, expect_scenario, expect_robot)
     policy = checkpoint_policy(data)
     if method(policy).learns != "Q":
         raise ValueError(f"{path} was trained as {policy!r} (a value network, no Q network): use --policy {policy}")
@@ -100,13 +101,13 @@ class SGDQNPolicy(TracedDecisionPolicy):
         self.checkpoint = checkpoint
         sim = checkpoint.sim_config
         self.input_frame = checkpoint.q_net.cfg.input_frame
-        self.planning_actions = torch.as_tensor(action_table(sim.robot_v_pref), dtype=torch.float32)
+        self.planning_actions = torch.as_tensor(sim_action_table(sim), dtype=torch.float32)
         self._actions_float64 = self.planning_actions.double().numpy()  # the planner's table, for predict()
         self.planner = RolloutPlanner(
             checkpoint.q_net, checkpoint.env_model if depth > 0 else None, self.planning_actions, sim.reward,
             PlannerConfig(depth=depth, width=width, time_step=sim.time_step,
                           terminal_mask=planner_terminal_mask(checkpoint.q_net.cfg, terminal_mask),
-                          discount=sim.step_discount()), self.input_frame)
+                          discount=sim.step_discount()), self.input_frame, self.kinematics)
         self.batch_decision = self.planner
         self._plan_world = TracedBuckets(_WorldFramePlan(self.planner))
         self.name = name or trained_as
@@ -134,7 +135,7 @@ def make_policy(cfg: SimConfig, model: str | Path | None = None, planning_depth:
     checkpoint ``model`` (default: the shipped one of ``cfg.scenario``), planning depth d (default: the registry
     row's, 1) and width k (default ``PlannerConfig.width``), the planner's terminal mask (default on)."""
     path = model or shipped_model(cfg.scenario, name)
-    checkpoint = load_checkpoint(path, expect_scenario=cfg.scenario)
+    checkpoint = load_checkpoint(path, expect_scenario=cfg.scenario, expect_robot=cfg)
     if trained_policy(checkpoint) != name:
         raise ValueError(f"{path} was trained as {trained_policy(checkpoint)!r}, not {name!r}: use --policy "
                          f"{trained_policy(checkpoint)} (an sg_dqn checkpoint at depth 0 is --policy sg_dqn "
