@@ -17,6 +17,7 @@ import numpy as np
 
 from .config import GAMMA
 from .env import Outcome
+from .social import mean_social_metrics
 
 
 @dataclass
@@ -33,6 +34,8 @@ class EpisodeRecord:
     """Non-terminal steps with min separation below the discomfort distance."""
     min_separations: list[float] = field(default_factory=list)
     decision_ms: list[float] = field(default_factory=list)
+    social: dict | None = None
+    """The episode's social-navigation metrics (``crowd_sim_node.social``), when its states were kept."""
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -58,7 +61,8 @@ def outcome_name(code: int) -> str:
 def compute_metrics(episodes: list[EpisodeRecord], time_limit: float, time_step: float,
                     gamma: float = GAMMA, v_pref: float = 1.0) -> dict:
     """The paper's row from a list of episodes (keys: success, collision, timeout, nav_time,
-    disc_rate, avg_return, run_time_ms, cases)."""
+    disc_rate, avg_return, run_time_ms, cases; and ``social``, the episodes' mean social-navigation metrics, when
+    every record has them)."""
     k = len(episodes)
     if k == 0:
         raise ValueError("no episodes to compute metrics from")
@@ -80,6 +84,8 @@ def compute_metrics(episodes: list[EpisodeRecord], time_limit: float, time_step:
         "avg_return": float(np.mean([discounted_return_per_step(e.rewards, step_discount) for e in episodes])),
         "run_time_ms": float(np.mean(decision_ms)) if decision_ms else float("nan"),
         "cases": k,
+        **({"social": mean_social_metrics([e.social for e in episodes])}
+           if all(e.social is not None for e in episodes) else {}),
     }
 
 

@@ -28,6 +28,7 @@ def _cmd_orca(args: argparse.Namespace) -> int:
 def _cmd_evaluate(args: argparse.Namespace) -> int:
     from crowd_sim_node.config import sim_config_with
     from crowd_sim_node.metrics import format_table
+    from crowd_sim_node.social import format_social
 
     from .evaluate import evaluate
     from .methods import make_policy
@@ -52,6 +53,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         last = args.first_case + args.cases - 1
         print(f"{args.policy} on {args.scenario}, {args.phase} cases {args.first_case}..{last}")
     print(format_table([(args.policy, metrics)]))
+    print(format_social(metrics["social"]))
     if args.json:
         source = {"crowd_file": str(args.crowd)} if crowds is not None else {"phase": args.phase,
                                                                              "first_case": args.first_case}

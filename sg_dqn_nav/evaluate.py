@@ -10,6 +10,7 @@ from crowd_sim_node.config import SimConfig
 from crowd_sim_node.crowd_file import CrowdSpec
 from crowd_sim_node.env import BatchCrowdSim, CrowdSim, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics
+from crowd_sim_node.social import social_metrics
 
 from .common.policy import Policy
 
@@ -34,6 +35,7 @@ def _run_from(sim: CrowdSim, policy: Policy, obs, case_id: int, trajectory: list
     policy.reset()
     rewards, min_seps, decision_ms = [], [], []
     discomfort_steps = 0
+    robots, crowds = [obs.robot.copy()], [obs.humans.copy()]  # every state, for the social metrics
     if trajectory is not None:
         trajectory.append((obs.robot.copy(), obs.humans.copy()))
     while True:
@@ -45,12 +47,17 @@ def _run_from(sim: CrowdSim, policy: Policy, obs, case_id: int, trajectory: list
         min_seps.append(res.min_separation)
         discomfort_steps += int(res.discomfort)
         obs = res.observation
+        robots.append(obs.robot.copy())
+        crowds.append(obs.humans.copy())
         if trajectory is not None:
             trajectory.append((obs.robot.copy(), obs.humans.copy()))
         if res.done:
+            states = np.stack(robots)
+            social = social_metrics(states[:, 0:2], states[:, 2:4], np.stack(crowds), float(states[0, 4]),
+                                    states[0, 5:7], sim.cfg.time_step)
             return EpisodeRecord(case_id=int(case_id), outcome=res.outcome.name.lower(), time=res.time,
                                  rewards=rewards, discomfort_steps=discomfort_steps,
-                                 min_separations=min_seps, decision_ms=decision_ms)
+                                 min_separations=min_seps, decision_ms=decision_ms, social=social)
 
 
 class MovedScenes:

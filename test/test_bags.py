@@ -110,6 +110,8 @@ def test_bag_metrics_equal_the_simulator_metrics(run):
     expected = compute_metrics(records, cfg.time_limit, cfg.time_step, v_pref=cfg.robot_v_pref)
     assert key["policy"] == "orca" and key["bags"] == EPISODES
     assert math.isnan(metrics.pop("run_time_ms")) and math.isnan(expected.pop("run_time_ms"))
+    # The social metrics from the bags' states (float32 crowds, velocities from positions) as from the simulator's.
+    assert metrics.pop("social") == pytest.approx(expected.pop("social"), rel=1e-5, abs=1e-5)
     assert metrics == expected  # exactly: the same floats through the same function
     assert [r.rewards for r in bag_records] == [r.rewards for r in records]
 

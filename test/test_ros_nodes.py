@@ -107,13 +107,7 @@ def test_a_unicycle_planner_commands_a_speed_and_a_turn_its_model_chose(context,
     assert refused.policy is None and "unicycle" in refused.policy_error  # a holonomic node refuses the model
     refused.destroy_node()
     planner = _planner(context, policy="sg_dqn", model=str(model), lockstep=True, **robot_kind)
-    probe = StateProbe(context=context)
-    executor = executor_with(context, planner, probe)
-    probe.publish_goal(ROBOT[5:7])
-    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
-    answer = probe.next_command()
-    probe.publish_state(ROBOT, HUMANS, 250_000_000)
-    twist = spin_future(executor, answer, what="a command")
+    twist = _one_command(context, planner, ROBOT, HUMANS, 250_000_000)
     from msg_adapters import humans_to_pointcloud, robot_to_odometry
 
     robot = odometry_to_robot(robot_to_odometry(ROBOT, 0), ROBOT[5:7], 0.3, 1.0)

@@ -41,20 +41,10 @@ class Transitions:
         return int(self.action.shape[0])
 
 
-def _first_per_stamp(stamps: list[int]) -> list[int]:
-    seen: set[int] = set()
-    keep = []
-    for i, stamp in enumerate(stamps):
-        if stamp not in seen:
-            seen.add(stamp)
-            keep.append(i)
-    return keep
-
-
 def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None, input_frame: str = "goal") -> Transitions:
     """The transitions of one episode bag, actions indexed in the planning frame of ``input_frame``; ValueError when
     the bag is incomplete or inconsistent."""
-    from .bags import read_bag
+    from .bags import first_per_stamp, read_bag
 
     ep = read_bag(path, trajectory=True)
     record = ep.record()  # raises if steps are missing or disagree with the episode report
@@ -64,9 +54,9 @@ def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None, inpu
                          f"{cfg.robot_kinematics}")
     T = len(record.rewards)
     # A lockstep simulator may resend an unanswered state: keep the first message of every stamp.
-    odom_keep = _first_per_stamp(ep.stamps_ns)
+    odom_keep = first_per_stamp(ep.stamps_ns)
     ep.robot_xy = ep.robot_xy[odom_keep]
-    ep.humans = [ep.humans[i] for i in _first_per_stamp(ep.humans_stamps_ns)]
+    ep.humans = [ep.humans[i] for i in first_per_stamp(ep.humans_stamps_ns)]
     if ep.robot_xy.shape[0] != T + 1 or len(ep.humans) != T + 1 or ep.goal is None:
         raise ValueError(f"{path}: expected {T + 1} odometry and crowd messages and a goal, found "
                          f"{ep.robot_xy.shape[0]} / {len(ep.humans)} / {'one' if ep.goal is not None else 'none'}")

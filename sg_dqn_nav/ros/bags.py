@@ -15,7 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
+from crowd_sim_node.config import SimConfig
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
+from crowd_sim_node.social import format_social, social_metrics
 from msg_adapters import topics
 
 # The topics a bag's episode is read from, as recorded in the root namespace (msg_adapters.topics holds the names).
@@ -124,7 +126,32 @@ class BagEpisode:
         if discomfort != r.discomfort_steps or float(sum(rewards)) != r.total_reward:
             raise ValueError(f"{self.path}: the step reports disagree with the episode report of case {r.case_id}")
         return EpisodeRecord(case_id=r.case_id, outcome=r.outcome, time=r.time, rewards=rewards,
-                             discomfort_steps=discomfort, min_separations=[s.min_separation for s in self.steps])
+                             discomfort_steps=discomfort, min_separations=[s.min_separation for s in self.steps],
+                             social=self.social(r.time_step) if len(self.robot_xy) else None)
+
+    def social(self, time_step: float) -> dict | None:
+        """The episode's social-navigation metrics (``crowd_sim_node.social``) from its odometry and crowd (read
+        with ``trajectory``), the robot's velocities from its positions; None when the bag does not hold one state
+        per step."""
+        robot_xy = self.robot_xy[first_per_stamp(self.stamps_ns)]
+        humans = [self.humans[i] for i in first_per_stamp(self.humans_stamps_ns)]
+        steps = len(self.steps)
+        if len(robot_xy) != steps + 1 or len(humans) != steps + 1 or self.goal is None or steps < 1:
+            return None
+        velocity = np.vstack([np.zeros((1, 2)), np.diff(robot_xy, axis=0) / time_step])
+        radius = float(self.metadata.get("robot_radius", SimConfig().robot_radius))
+        return social_metrics(robot_xy, velocity, np.stack(humans), radius, np.asarray(self.goal)[:2], time_step)
+
+
+def first_per_stamp(stamps: list[int]) -> list[int]:
+    """Indices of the first message of every stamp (a lockstep simulator may resend an unanswered state)."""
+    seen: set[int] = set()
+    keep = []
+    for i, stamp in enumerate(stamps):
+        if stamp not in seen:
+            seen.add(stamp)
+            keep.append(i)
+    return keep
 
 
 def read_bag(path: str | Path, trajectory: bool = True) -> BagEpisode:
@@ -194,7 +221,7 @@ def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, li
         skip(path, "unfinished bag (the recorder was killed while writing it)")
     for path in find_bags(folder):
         try:
-            ep = read_bag(path, trajectory=False)
+            ep = read_bag(path, trajectory=True)
             if ep.report is None:
                 skip(path, "incomplete: the episode did not finish (no episode report)")
                 continue
@@ -235,6 +262,8 @@ def format_report(groups: list[tuple[dict, list[EpisodeRecord], dict]]) -> str:
         lines.append(f"{key['policy']} on {key['scenario']}, {key['phase']} cases {ids[0]}..{ids[-1]} "
                      f"({key['bags']} bags)")
         lines.append(format_table([(key["policy"], metrics)]))  # run time: N/A
+        if "social" in metrics:
+            lines.append(format_social(metrics["social"]))
     if groups and groups[0][0]["skipped"]:
         lines.append(f"skipped {groups[0][0]['skipped']} bag(s):")
         lines += [f"  {message}" for _, message in groups[0][0]["skipped_bags"]]

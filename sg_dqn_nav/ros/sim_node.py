@@ -56,6 +56,7 @@ from msg_adapters import topics as T
 from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
+from crowd_sim_node.social import social_metrics
 
 from ..schema import require_non_negative, require_one_of, require_positive
 from .params import declare_params_or_destroy, params_from
@@ -262,6 +263,7 @@ class CrowdSimNode(Node):
         self._obs = self.sim.reset(self.p.phase, self.case_id)
         self._episode_start_ns = self.now_ns
         self._rewards, self._min_seps, self._discomfort = [], [], 0
+        self._states = [self._obs]  # the episode's states, for its social metrics (cleared every episode)
         self._terminal = False
         self._latest_velocity, self._latest_cmd_ns = np.zeros(2), None
         self._markers_sent_ns = -(1 << 62)  # every episode's first state has its markers (and so every bag)
@@ -281,6 +283,7 @@ class CrowdSimNode(Node):
         res = self.sim.step(velocity)
         self._global_step += 1
         self._obs = res.observation
+        self._states.append(res.observation)
         self._rewards.append(res.reward)
         self._min_seps.append(res.min_separation)
         self._discomfort += int(res.discomfort)
@@ -295,8 +298,12 @@ class CrowdSimNode(Node):
 
     def _end_episode(self, outcome: Outcome, time: float) -> None:
         name = outcome.name.lower()
+        robot = np.stack([s.robot for s in self._states])
+        social = social_metrics(robot[:, 0:2], robot[:, 2:4], np.stack([s.humans for s in self._states]),
+                                self.cfg.robot_radius, robot[0, 5:7], self.cfg.time_step)
         record = EpisodeRecord(case_id=self.case_id, outcome=name, time=time, rewards=list(self._rewards),
-                               discomfort_steps=self._discomfort, min_separations=list(self._min_seps))
+                               discomfort_steps=self._discomfort, min_separations=list(self._min_seps),
+                               social=social)
         self.records.append(record)
         report = EpisodeReport(scenario=self.p.scenario, phase=self.p.phase, case_id=self.case_id,
                                episode=self._episode, outcome=name, time=time, steps=len(self._rewards),
