@@ -29,6 +29,8 @@ crowd_sim:
                                 # subscriber has acknowledged what it published, before it exits: a reader that lags
                                 # (a recorder on a loaded machine) still gets the last states and reports, which
                                 # nobody can resend once the node is gone; 0 = exit at once
+    enable_stamped_cmd_vel: false  # read /cmd_vel as geometry_msgs/TwistStamped (a planner with
+                                   # enable_stamped_cmd_vel)
     sim: ""                     # simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields,
                                 # reward.X, orca.X), as `sg-dqn-nav evaluate --sim`, e.g.
                                 # 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's defaults

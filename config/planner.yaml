@@ -12,6 +12,10 @@ planner:
     robot_kinematics: holonomic  # 'holonomic' (cmd_vel linear.x, linear.y) or 'unicycle' (a differential-drive
                                  # base: linear.x and angular.z); a model trained for another robot is refused
     rotation_constraint: 3.141592653589793  # unicycle: the largest turn in one control step, rad (the model's)
+    enable_stamped_cmd_vel: false  # publish /cmd_vel as geometry_msgs/TwistStamped (Nav2's name; what Jazzy's
+                                   # diff_drive_controller takes), stamped with the answered state's time and
+                                   # base_frame_id; false = Twist (what crowd_sim and the recorder read)
+    base_frame_id: base_link    # the robot's body frame: the frame of the stamped commands
     robot_radius: 0.3           # robot radius, m
     v_pref: 1.0                 # robot preferred (and top) speed, m/s
     state_timeout: 0.5          # wall seconds without a new state after which a zero Twist is published

@@ -17,6 +17,8 @@ recorder:
     split_grace: 5.0            # wall seconds after an episode report before its bag is written even if some of its
                                 # messages are still missing (longer than Fast DDS's 3 s heartbeat, on which a
                                 # reader that stalled gets what it missed)
+    enable_stamped_cmd_vel: false  # record /cmd_vel as geometry_msgs/TwistStamped (a planner with
+                                   # enable_stamped_cmd_vel); its commands are then filed by their stamps
     fast_bag_yaml: true         # write the bags' metadata.yaml and QoS strings with sg_dqn_nav.ros.bag_yaml (the
                                 # same documents, about 5x faster a bag than rosbags' ruamel.yaml); false = rosbags'
                                 # own ruamel.yaml

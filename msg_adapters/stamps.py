@@ -15,6 +15,7 @@ STAMP_AT_START = frozenset({
     "nav_msgs/msg/Odometry",
     "sensor_msgs/msg/PointCloud2",
     "geometry_msgs/msg/PoseStamped",
+    "geometry_msgs/msg/TwistStamped",
     "diagnostic_msgs/msg/DiagnosticArray",
     "rosgraph_msgs/msg/Clock",
     "std_msgs/msg/Header",

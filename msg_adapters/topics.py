@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -110,6 +110,11 @@ TOPICS = {s.name: s for s in (
     TopicSpec(PLANNER_MARKERS, MarkerArray, MARKER_QOS),
 )}
 """Every topic, by default (relative) name."""
+
+def cmd_vel_spec(stamped: bool) -> TopicSpec:
+    """``/cmd_vel`` as Twist, or as TwistStamped where the nodes run with ``enable_stamped_cmd_vel``."""
+    return TopicSpec(CMD_VEL, TwistStamped, CMD_QOS) if stamped else TOPICS[CMD_VEL]
+
 
 RECORDED_TOPICS = (CLOCK, ODOM, HUMANS, GOAL, MARKERS, STEP, EPISODE, CMD_VEL, PLANNER_INFO)
 """What the recorder writes by default (everything but the planner's attention display)."""

@@ -25,21 +25,21 @@ pytestmark = pytest.mark.ros
 EPISODES = 2
 
 
-def _nodes(context, out, episodes, recorder_params: dict | None = None, **sim):
+def _nodes(context, out, episodes, recorder_params: dict | None = None, planner_params: dict | None = None, **sim):
     """A lockstep simulator (parameters ``sim``), an ORCA planner and a recorder into ``out``."""
     simulator = CrowdSimNode(context=context, parameter_overrides=params(
         lockstep=True, episodes=episodes, wait_for_subscribers=2, **sim))
     planner = PlannerNode(context=context, parameter_overrides=params(policy="orca", lockstep=True,
-                                                                      use_sim_time=True))
+                                                                      use_sim_time=True, **(planner_params or {})))
     recorder = RecorderNode(context=context, parameter_overrides=params(output_dir=str(out), use_sim_time=True,
                                                                         **(recorder_params or {})))
     return simulator, planner, recorder
 
 
-def _record(out, episodes, **sim):
+def _record(out, episodes, recorder_params: dict | None = None, planner_params: dict | None = None, **sim):
     """``episodes`` lockstep ORCA episodes recorded in-process into ``out``; returns (bags, simulator records)."""
     with ros_context() as (context, _):
-        simulator, planner, recorder = _nodes(context, out, episodes, **sim)
+        simulator, planner, recorder = _nodes(context, out, episodes, recorder_params, planner_params, **sim)
         executor = executor_with(context, simulator, planner, recorder)
         assert spin_future(executor, simulator.done, timeout_s=60, what="the episodes") == 0
         # The last bag is written once the recorder has all of the last episode, or at close.
@@ -437,3 +437,22 @@ def test_a_recorder_that_matches_the_planner_late_still_gets_its_commands_and_a_
             node.destroy_node()
     assert old_commands_seen_by_sim == []
     assert read_bag(bag, trajectory=False).counts == {f"/{T.CMD_VEL}": 5}
+
+
+def test_stamped_commands_drive_the_simulator_and_are_recorded_with_their_stamps(tmp_path):
+    stamped = {"enable_stamped_cmd_vel": True}
+    bags, records = _record(tmp_path, 1, recorder_params=stamped, planner_params=stamped, **stamped)
+    [(_, bag_records, metrics)] = bag_metrics(tmp_path)
+    assert [r.rewards for r in bag_records] == [r.rewards for r in records] and metrics["success"] == 1.0
+    from rosbags.highlevel import AnyReader
+
+    from sg_dqn_nav.ros.bags import typestore
+
+    with AnyReader([bags[0]], default_typestore=typestore()) as reader:
+        commands = [c for c in reader.connections if c.topic == "/cmd_vel"]
+        assert [c.msgtype for c in commands] == ["geometry_msgs/msg/TwistStamped"]
+        stamps = [reader.deserialize(raw, c.msgtype).header.stamp
+                  for c, _, raw in reader.messages(connections=commands)]
+    # one command per state the simulator stepped on, stamped with that state's time (0, 0.25 s, ...)
+    assert [s.sec * 10**9 + s.nanosec for s in stamps][:len(records[0].rewards)] == [
+        250_000_000 * k for k in range(len(records[0].rewards))]

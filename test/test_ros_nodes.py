@@ -117,6 +117,22 @@ def test_a_unicycle_planner_commands_a_speed_and_a_turn_its_model_chose(context,
     np.testing.assert_allclose(twist_to_velocity(twist, ROBOT[8], 0.25), expected, atol=1e-6)
 
 
+def test_a_stamped_planner_stamps_each_command_with_its_state_and_the_body_frame(context):
+    from msg_adapters.stamps import time_to_ns as stamp_ns
+
+    planner = _planner(context, lockstep=True, enable_stamped_cmd_vel=True, base_frame_id="base_footprint")
+    probe = StateProbe(stamped=True, context=context)
+    executor = executor_with(context, planner, probe)
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    for stamp in (250_000_000, 500_000_000):
+        answer = probe.next_command()
+        probe.publish_state(ROBOT, HUMANS, stamp)
+        command = spin_future(executor, answer, what="a stamped command")
+        assert stamp_ns(command.header.stamp) == stamp and command.header.frame_id == "base_footprint"
+        assert math.hypot(*twist_to_velocity(command.twist, math.pi / 2)) > 0.1  # ORCA moves the robot
+
+
 def test_planner_answers_each_stamp_once_and_waits_for_the_goal(context):
     planner, probe = _planner(context, lockstep=True), StateProbe(context=context)
     executor = executor_with(context, planner, probe)

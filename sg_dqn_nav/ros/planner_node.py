@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
@@ -60,6 +60,7 @@ from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans
                           status_to_diagnostic_array, time_to_ns, velocity_to_twist)
 from msg_adapters import topics as T
 from msg_adapters.cdr import odometry_from_cdr, pointcloud_from_cdr
+from msg_adapters.stamps import ns_to_time
 
 from ..common.registry import POLICY_NAMES, method
 from ..common.settings import PlannerConfig
@@ -101,6 +102,11 @@ class PlannerNodeSettings:
     a model trained for another robot is refused"""
     rotation_constraint: float = math.pi
     """unicycle: the largest turn in one control step, rad (the model's)"""
+    enable_stamped_cmd_vel: bool = False
+    """publish /cmd_vel as geometry_msgs/TwistStamped (Nav2's name; what Jazzy's diff_drive_controller takes),
+    stamped with the answered state's time and base_frame_id; false = Twist (what crowd_sim and the recorder read)"""
+    base_frame_id: str = "base_link"
+    """the robot's body frame: the frame of the stamped commands"""
     robot_radius: float = 0.3
     """robot radius, m"""
     v_pref: float = 1.0
@@ -189,7 +195,8 @@ class PlannerNode(Node):
                 raise PolicyUnavailable(f"{what} (set require_policy:=false to run with zero velocity)") from None
             self.get_logger().error(f"{what}; publishing zero velocity only")
 
-        self._cmd_pub = self.create_publisher(Twist, T.CMD_VEL, T.CMD_QOS)
+        self._cmd_pub = self.create_publisher(TwistStamped if p.enable_stamped_cmd_vel else Twist, T.CMD_VEL,
+                                              T.CMD_QOS)
         self._info_pub = self.create_publisher(T.TOPICS[T.PLANNER_INFO].msg_type, T.PLANNER_INFO, T.LATCHED_QOS)
         self._attention_pub = self.create_publisher(T.TOPICS[T.PLANNER_MARKERS].msg_type, T.PLANNER_MARKERS,
                                                     T.MARKER_QOS)
@@ -305,7 +312,7 @@ class PlannerNode(Node):
         self._answered_ns = max(self._odom_ns, self._humans_ns)
         self._answered_odom_ns, self._answered_humans_ns = self._odom_ns, self._humans_ns
         twist, decided = self._decide()
-        self._cmd_pub.publish(twist)
+        self._send(twist, self._answered_ns)
         self._last_cmd = twist
         if decided is not None:  # the attention markers go out after the command
             self._publish_attention(*decided)
@@ -358,7 +365,19 @@ class PlannerNode(Node):
         if max(self._odom_ns, self._humans_ns) > self._answered_ns:
             self._answer()
         else:
-            self._cmd_pub.publish(self._last_cmd)
+            self._send(self._last_cmd)
+
+    def _send(self, twist: Twist, stamp_ns: int | None = None) -> None:
+        """Publish a command: the Twist itself, or (``enable_stamped_cmd_vel``) a TwistStamped in the body frame
+        stamped ``stamp_ns`` (the answered state's time; default the node's clock, for repeats and stops)."""
+        if not self.p.enable_stamped_cmd_vel:
+            self._cmd_pub.publish(twist)
+            return
+        msg = TwistStamped()
+        msg.header.stamp = ns_to_time(self.get_clock().now().nanoseconds if stamp_ns is None else stamp_ns)
+        msg.header.frame_id = self.p.base_frame_id
+        msg.twist = twist
+        self._cmd_pub.publish(msg)
 
     def _on_watchdog(self) -> None:
         if self._last_activity is None:
@@ -382,7 +401,7 @@ class PlannerNode(Node):
     def _publish_zero(self) -> None:
         """Stop the robot: a zero command, which the control timer then repeats (not the last moving one)."""
         self._last_cmd = Twist()
-        self._cmd_pub.publish(self._last_cmd)
+        self._send(self._last_cmd)
 
     def _touch(self) -> None:
         self._last_activity = self._wall.now().nanoseconds

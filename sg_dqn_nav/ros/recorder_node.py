@@ -91,6 +91,9 @@ class RecorderSettings:
     split_grace: float = 5.0
     """wall seconds after an episode report before its bag is written even if some of its messages are still
     missing (longer than Fast DDS's 3 s heartbeat, on which a reader that stalled gets what it missed)"""
+    enable_stamped_cmd_vel: bool = False
+    """record /cmd_vel as geometry_msgs/TwistStamped (a planner with enable_stamped_cmd_vel); its commands are then
+    filed by their stamps"""
     fast_bag_yaml: bool = True
     """write the bags' metadata.yaml and QoS strings with sg_dqn_nav.ros.bag_yaml (the same documents, about
     5x faster a bag than rosbags' ruamel.yaml); false = rosbags' own ruamel.yaml"""
@@ -152,7 +155,9 @@ class RecorderNode(Node):
         """Messages without a header (source timestamp, message with stamp -1), waiting for a later /clock."""
         self._unstamped_source: dict[str, int] = {}
         """Per topic without a header: the source timestamp of its latest message."""
-        self._headerless = {name for name in p.topics if not has_stamp(T.TOPICS[name].type_name)}
+        self._specs = {name: T.cmd_vel_spec(p.enable_stamped_cmd_vel) if name == T.CMD_VEL else T.TOPICS[name]
+                       for name in p.topics}
+        self._headerless = {name for name in p.topics if not has_stamp(self._specs[name].type_name)}
         """The recorded topics whose type has no stamp (``/cmd_vel``)."""
         self._last_raw: dict[str, bytes] = {}  # the last message per topic, to drop resends
         self._episodes_written = 0
@@ -165,7 +170,7 @@ class RecorderNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._names = {}
         for name in p.topics:
-            spec = T.TOPICS[name]
+            spec = self._specs[name]
             resolved = self.resolve_topic_name(name)
             self._names[name] = resolved
             qos = QoSProfile(history=spec.qos.history, depth=max(spec.qos.depth, T.RECORD_DEPTH),
@@ -178,7 +183,7 @@ class RecorderNode(Node):
     # ------------------------------------------------------------ receiving
     def _on_message(self, name: str, resolved: str, qos: QoSProfile, raw: bytes, info: dict) -> None:
         self._received += 1
-        spec = T.TOPICS[name]
+        spec = self._specs[name]
         try:
             stamp = stamp_from_cdr(raw, spec.type_name)
         except ValueError as exc:

@@ -112,6 +112,8 @@ class CrowdSimSettings:
     """wall seconds the node waits, after its last episode, until every reliable subscriber has acknowledged
     what it published, before it exits: a reader that lags (a recorder on a loaded machine) still gets the
     last states and reports, which nobody can resend once the node is gone; 0 = exit at once"""
+    enable_stamped_cmd_vel: bool = False
+    """read /cmd_vel as geometry_msgs/TwistStamped (a planner with enable_stamped_cmd_vel)"""
     sim: str = ""
     """simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields, reward.X, orca.X), as
     `sg-dqn-nav evaluate --sim`, e.g. 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's
@@ -160,8 +162,8 @@ class CrowdSimNode(Node):
                      for name in (T.CLOCK, T.ODOM, T.HUMANS, T.GOAL, T.STEP, T.EPISODE)}
         if p.publish_markers:
             self._pub[T.MARKERS] = self.create_publisher(T.TOPICS[T.MARKERS].msg_type, T.MARKERS, T.MARKER_QOS)
-        self._cmd_sub = self.create_subscription(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, self._on_cmd,
-                                                 T.SIM_CMD_QOS)
+        self._cmd_sub = self.create_subscription(T.cmd_vel_spec(p.enable_stamped_cmd_vel).msg_type, T.CMD_VEL,
+                                                 self._on_cmd, T.SIM_CMD_QOS)
 
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._started_ns = self._wall.now().nanoseconds
@@ -202,7 +204,8 @@ class CrowdSimNode(Node):
         if self._obs is None or self.done.done():
             return
         try:
-            velocity = twist_to_velocity(msg, float(self._obs.robot[8]), self._turn_period)
+            twist = msg.twist if self.p.enable_stamped_cmd_vel else msg
+            velocity = twist_to_velocity(twist, float(self._obs.robot[8]), self._turn_period)
         except ValueError as exc:
             self.get_logger().warn(f"ignoring /cmd_vel: {exc}; using zero velocity", throttle_duration_sec=1.0)
             velocity = np.zeros(2)

@@ -122,10 +122,11 @@ class StateProbe(Node):
     """Plays the simulator's side towards a planner: publishes states and goals, collects commands.
 
     Publishes ``odom``, ``humans`` (STATE_QOS) and ``goal_pose`` (LATCHED_QOS); subscribes
-    ``cmd_vel`` (SIM_CMD_QOS, like the simulator). ``next_command()`` returns a Future for the next Twist to arrive.
+    ``cmd_vel`` (SIM_CMD_QOS, like the simulator; ``stamped``: as TwistStamped). ``next_command()`` returns a Future
+    for the next command to arrive.
     """
 
-    def __init__(self, **kwargs) -> None:
+    def __init__(self, stamped: bool = False, **kwargs) -> None:
         super().__init__("state_probe", **kwargs)
         self.odom_pub = self.create_publisher(T.TOPICS[T.ODOM].msg_type, T.ODOM, T.STATE_QOS)
         self.humans_pub = self.create_publisher(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, T.STATE_QOS)
@@ -133,7 +134,10 @@ class StateProbe(Node):
         self.commands: list = []
         self.command_times: list[float] = []
         self._waiters: list[tuple[Future, Callable]] = []
-        self.cmd_sub = self.create_subscription(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, self._on_cmd, T.SIM_CMD_QOS)
+        from geometry_msgs.msg import TwistStamped
+
+        cmd_type = TwistStamped if stamped else T.TOPICS[T.CMD_VEL].msg_type
+        self.cmd_sub = self.create_subscription(cmd_type, T.CMD_VEL, self._on_cmd, T.SIM_CMD_QOS)
 
     def matched_with(self, planner: Node) -> bool:
         """State topics and commands are connected both ways with ``planner`` (a node in this process)."""
