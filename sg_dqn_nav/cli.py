@@ -44,9 +44,18 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         crowds = load_crowd_file(args.crowd)  # before the model loads: a bad file fails fast
     policy = make_policy(args.policy, cfg, args.model, args.planning_depth, args.planning_width,
                          terminal_mask=args.planning_terminal_mask)
+    detections = None
+    if args.detections is not None:
+        from crowd_sim_node.detections import DetectorConfig
+
+        if len(args.detections) not in (2, 3):
+            raise ValueError(f"--detections takes NOISE_STD MISS_RATE [FALSE_PER_FRAME], got {args.detections}")
+        noise, miss, *false = args.detections
+        detections = DetectorConfig(noise_std=noise, miss_rate=miss, false_positive_rate=false[0] if false else 0.0)
     metrics, records = evaluate(policy, cfg, first_case=args.first_case, cases=args.cases,
                                 phase=args.phase, progress=not args.no_progress, crowds=crowds,
-                                moved_scenes=args.moved_scenes)
+                                moved_scenes=args.moved_scenes, detections=detections,
+                                detection_seed=args.detection_seed)
     if crowds is not None:
         print(f"{args.policy} on {args.scenario} settings, {len(crowds)} crowd(s) from {args.crowd}")
     else:
@@ -54,12 +63,16 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
         print(f"{args.policy} on {args.scenario}, {args.phase} cases {args.first_case}..{last}")
     print(format_table([(args.policy, metrics)]))
     print(format_social(metrics["social"]))
+    if "tracking" in metrics:
+        t = metrics["tracking"]
+        print(f"through detections {args.detections} and the tracker: position error {t['position_error_m']:.3f} m, "
+              f"{t['matched_share']:.3f} of the true humans' states tracked, {t['id_switches']} id switches")
     if args.json:
         source = {"crowd_file": str(args.crowd)} if crowds is not None else {"phase": args.phase,
                                                                              "first_case": args.first_case}
         payload = dict(metrics, policy=args.policy, scenario=args.scenario, **source, case_seeds=cfg.case_seeds,
                        model=None if args.model is None else str(args.model), seed=args.seed,
-                       moved_scenes=args.moved_scenes,
+                       moved_scenes=args.moved_scenes, detections=args.detections,
                        episodes=[r.to_dict() for r in records])
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(payload))
@@ -363,6 +376,11 @@ def _add_evaluate_parser(sub) -> None:
     p.add_argument("--moved-scenes", type=_non_negative_int, default=None, metavar="SEED",
                    help="show the policy every episode turned by a random angle and shifted up to 50 m (drawn from "
                         "SEED), its commands turned back: a goal in any direction and place")
+    p.add_argument("--detections", type=float, nargs="+", default=None, metavar="X",
+                   help="the policy sees the crowd through a people detector and the tracker (sg_dqn_nav.tracking) "
+                        "instead of the true states: NOISE_STD (m) MISS_RATE [FALSE_PER_FRAME], e.g. 0.05 0.1")
+    p.add_argument("--detection-seed", type=_non_negative_int, default=0, metavar="SEED",
+                   help="seeds the detector's noise, misses and false positives (default 0)")
     add_flags(p, PlannerConfig, {"depth": "--planning-depth", "width": "--planning-width",
                                  "terminal_mask": "--planning-terminal-mask"},
               unset=("depth", "width", "terminal_mask"),

@@ -8,11 +8,13 @@ import numpy as np
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.crowd_file import CrowdSpec
+from crowd_sim_node.detections import DetectorConfig, detect
 from crowd_sim_node.env import BatchCrowdSim, CrowdSim, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics
 from crowd_sim_node.social import social_metrics
 
 from .common.policy import Policy
+from .tracking import PeopleTracker, TrackerConfig, TrackingStats
 
 
 def run_episode(sim: CrowdSim, policy: Policy, phase: str, case_id: int,
@@ -85,16 +87,49 @@ class MovedScenes:
         return rot.T @ np.asarray(self.policy.predict(r, h), dtype=np.float64)
 
 
+class TrackedCrowd:
+    """``policy`` deciding on the crowd a :class:`sg_dqn_nav.tracking.PeopleTracker` builds from simulated detections
+    (``crowd_sim_node.detections``: noisy positions, misses, false positives) instead of the true crowd: what it does
+    behind a people detector. A new detection stream per episode (each :meth:`reset`), drawn from ``seed``;
+    :attr:`stats` compares the tracked crowd with the true one."""
+
+    def __init__(self, policy: Policy, detector: DetectorConfig, time_step: float, seed: int = 0,
+                 tracker: TrackerConfig | None = None) -> None:
+        self.policy, self.name = policy, policy.name
+        self.detector, self.time_step = detector, time_step
+        self.tracker, self.stats = PeopleTracker(tracker), TrackingStats()
+        self._seeds = np.random.SeedSequence(seed)
+        self.reset()
+
+    def reset(self) -> None:
+        self.policy.reset()
+        self.tracker.reset()
+        self.stats.new_episode()
+        self._rng = np.random.default_rng(self._seeds.spawn(1)[0])
+        self._first = True
+
+    def predict(self, robot: np.ndarray, humans: np.ndarray) -> np.ndarray:
+        detections = detect(humans, np.asarray(robot)[0:2], self.detector, self._rng)
+        tracked, ids = self.tracker.update(detections, 0.0 if self._first else self.time_step)
+        self._first = False
+        self.stats.add(humans, tracked, ids)
+        return self.policy.predict(robot, tracked)
+
+
 def evaluate(policy: Policy, cfg: SimConfig, first_case: int = 0, cases: int = 1000, phase: str = "test",
              progress: bool = True, on_episode: Callable[[EpisodeRecord], None] | None = None,
-             crowds: Sequence[CrowdSpec] | None = None, moved_scenes: int | None = None
+             crowds: Sequence[CrowdSpec] | None = None, moved_scenes: int | None = None,
+             detections: DetectorConfig | None = None, detection_seed: int = 0
              ) -> tuple[dict, list[EpisodeRecord]]:
     """Run cases ``first_case .. first_case + cases - 1`` of ``phase``, or, when ``crowds`` is given,
     one episode from each of those starting crowds (record ``case_id`` = index in ``crowds``);
     returns (metrics, records). ``moved_scenes``: the policy sees each episode turned and shifted
-    (:class:`MovedScenes` with this seed)."""
+    (:class:`MovedScenes` with this seed). ``detections``: the policy sees the crowd through a detector with this
+    error model and the people tracker (:class:`TrackedCrowd`); ``metrics['tracking']`` says how well it followed."""
     if moved_scenes is not None:
         policy = MovedScenes(policy, moved_scenes)
+    if detections is not None:
+        policy = TrackedCrowd(policy, detections, cfg.time_step, detection_seed)
     if crowds is not None:
         if not crowds:
             raise ValueError("no crowds to run")
@@ -114,6 +149,8 @@ def evaluate(policy: Policy, cfg: SimConfig, first_case: int = 0, cases: int = 1
         warm = sim.reset(phase, first_case)
     policy.predict(warm.robot, warm.humans)
     policy.reset()
+    if isinstance(policy, TrackedCrowd):
+        policy.stats = TrackingStats()  # not the warm-up's state
     bar = None
     if progress:
         from tqdm import tqdm
@@ -132,6 +169,8 @@ def evaluate(policy: Policy, cfg: SimConfig, first_case: int = 0, cases: int = 1
     if bar is not None:
         bar.close()
     metrics = compute_metrics(records, cfg.time_limit, cfg.time_step, v_pref=cfg.robot_v_pref)
+    if isinstance(policy, TrackedCrowd):
+        metrics["tracking"] = policy.stats.summary()
     return metrics, records
 
 
