@@ -117,6 +117,7 @@ FLOORS = (
     ("sg_dqn_nav/common", 1),
     ("sg_dqn_nav/methods", 2),
     ("sg_dqn_nav/evaluate.py", 3), ("sg_dqn_nav/gym.py", 3), ("sg_dqn_nav/paper.py", 3), ("sg_dqn_nav/schema.py", 3),
+    ("sg_dqn_nav/tracking.py", 3),
     ("sg_dqn_nav/tools", 3),
     ("sg_dqn_nav/training", 4),
     ("msg_adapters", 5), ("sg_dqn_nav/ros", 5),
