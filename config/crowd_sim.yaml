@@ -31,6 +31,19 @@ crowd_sim:
                                 # nobody can resend once the node is gone; 0 = exit at once
     enable_stamped_cmd_vel: false  # read /cmd_vel as geometry_msgs/TwistStamped (a planner with
                                    # enable_stamped_cmd_vel)
+    publish_detections: false   # also publish what a people detector would see on people_detections
+                                # (geometry_msgs/PoseArray in sensor_frame_id): positions with detection_noise,
+                                # detection_miss_rate and detection_false_rate
+    detection_noise: 0.05       # detections' Gaussian position noise per axis, m
+    detection_miss_rate: 0.1    # probability that a person is not detected in a frame
+    detection_false_rate: 0.0   # expected false detections per frame (within 5 m of the robot)
+    detection_seed: 0           # seeds the detections' noise (each episode: its own stream from this seed and its
+                                # case id)
+    sensor_frame_id: base_laser  # frame of the detections: the sensor, mounted at (sensor_x, sensor_y, sensor_yaw)
+                                 # in the body frame
+    sensor_x: 0.0               # m
+    sensor_y: 0.0               # m
+    sensor_yaw: 0.0             # rad
     sim: ""                     # simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields,
                                 # reward.X, orca.X), as `sg-dqn-nav evaluate --sim`, e.g.
                                 # 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's defaults

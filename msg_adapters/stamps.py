@@ -16,6 +16,7 @@ STAMP_AT_START = frozenset({
     "sensor_msgs/msg/PointCloud2",
     "geometry_msgs/msg/PoseStamped",
     "geometry_msgs/msg/TwistStamped",
+    "geometry_msgs/msg/PoseArray",
     "diagnostic_msgs/msg/DiagnosticArray",
     "rosgraph_msgs/msg/Clock",
     "std_msgs/msg/Header",

@@ -17,6 +17,8 @@ topic (resolved)            type                             publisher         Q
 /cmd_vel                    geometry_msgs/Twist              planner           CMD_QOS (transient local)
 /planner/info               diagnostic_msgs/DiagnosticArray  planner           LATCHED_QOS
 /planner/markers            visualization_msgs/MarkerArray   planner           MARKER_QOS
+/people_detections          geometry_msgs/PoseArray          crowd_sim         STATE_QOS
+                            (sensor frame; publish_detections)
 ==========================  ===============================  ================  ======================
 """
 from __future__ import annotations
@@ -24,7 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from geometry_msgs.msg import PoseArray, PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -36,6 +38,7 @@ ODOM = "odom"
 HUMANS = "humans"
 GOAL = "goal_pose"
 CMD_VEL = "cmd_vel"
+PEOPLE = "people_detections"
 MARKERS = "crowd_sim/markers"
 STEP = "crowd_sim/step"
 EPISODE = "crowd_sim/episode"
@@ -108,6 +111,7 @@ TOPICS = {s.name: s for s in (
     TopicSpec(CMD_VEL, Twist, CMD_QOS),
     TopicSpec(PLANNER_INFO, DiagnosticArray, LATCHED_QOS),
     TopicSpec(PLANNER_MARKERS, MarkerArray, MARKER_QOS),
+    TopicSpec(PEOPLE, PoseArray, STATE_QOS),
 )}
 """Every topic, by default (relative) name."""
 

@@ -371,3 +371,22 @@ def test_state_cdr_readers_refuse_cut_and_corrupt_messages_with_a_value_error():
                 read(bytes(bad))
             except ValueError:
                 pass
+
+
+def test_detections_travel_in_the_sensor_frame_and_come_back_to_the_world():
+    from msg_adapters.detections import (detections_to_pose_array, pose_array_to_points, sensor_to_world,
+                                         world_to_sensor)
+
+    world = np.array([[1.0, 2.0], [-3.0, 0.5]])
+    robot_xy, yaw, mount = (0.5, -1.0), 0.7, (0.2, -0.1, math.pi / 2)
+    sensor = world_to_sensor(world, robot_xy, yaw, mount)
+    # by hand: the first person relative to the robot, in the body frame, then relative to the sensor
+    rel = np.array([0.5, 3.0])
+    body = np.array([math.cos(yaw) * rel[0] + math.sin(yaw) * rel[1], -math.sin(yaw) * rel[0] + math.cos(yaw) * rel[1]])
+    np.testing.assert_allclose(sensor[0], [body[1] + 0.1, -(body[0] - 0.2)], atol=1e-12)  # sensor turned +90 deg
+    msg = detections_to_pose_array(sensor, 123, "base_laser")
+    assert msg.header.frame_id == "base_laser" and len(msg.poses) == 2
+    np.testing.assert_allclose(sensor_to_world(pose_array_to_points(msg), robot_xy, yaw, mount), world, atol=1e-12)
+    assert pose_array_to_points(detections_to_pose_array(np.zeros((0, 2)), 0, "s")).shape == (0, 2)
+    with pytest.raises(ValueError, match="NaN"):
+        detections_to_pose_array([[math.nan, 0.0]], 0, "s")

@@ -304,6 +304,31 @@ def test_a_unicycle_simulator_reads_a_speed_and_a_turn_rate(context):
     np.testing.assert_allclose(after[2:4], 0.6 * np.array([math.cos(after[8]), math.sin(after[8])]), atol=1e-9)
 
 
+def test_the_simulator_publishes_what_a_mounted_detector_sees(context):
+    from rclpy.node import Node
+
+    from crowd_sim_node import CrowdSim
+    from msg_adapters.detections import pose_array_to_points, sensor_to_world
+
+    mount = (0.2, 0.0, 0.3)
+    sim = CrowdSimNode(context=context, parameter_overrides=params(
+        lockstep=True, episodes=1, publish_detections=True, detection_noise=0.0, detection_miss_rate=0.0,
+        sensor_x=mount[0], sensor_y=mount[1], sensor_yaw=mount[2], sensor_frame_id="front_laser"))
+    probe = _SimProbe(Node("sim_probe", context=context))
+    people = []
+    probe.node.create_subscription(T.TOPICS[T.PEOPLE].msg_type, T.PEOPLE, people.append, T.STATE_QOS)
+    executor = executor_with(context, sim, probe.node)
+    spin_until(executor, lambda: len(probe.odom) >= 1 and people, what="the first state and its detections")
+    robot = odometry_to_robot(probe.odom[0], (0, 4), 0.3, 1.0)
+    assert people[0].header.frame_id == "front_laser" and people[0].header.stamp == probe.odom[0].header.stamp
+    seen = sensor_to_world(pose_array_to_points(people[0]), robot[0:2], robot[8], mount)
+    truth = CrowdSim(sim.cfg).reset("test", 0).humans[:, 0:2]
+    assert len(seen) == len(truth)
+    np.testing.assert_allclose(np.sort(seen, axis=0), np.sort(truth, axis=0), atol=1e-9)  # no noise, no misses
+    with pytest.raises(InvalidParameterValueException, match="miss_rate"):
+        CrowdSimNode(context=context, parameter_overrides=params(publish_detections=True, detection_miss_rate=1.0))
+
+
 def test_a_shutdown_while_the_simulator_flushes_is_not_an_error():
     """crowd_sim's exit waits for its readers' acknowledgements (flush); a Ctrl-C in that wait shuts the
     context down, and the next wait raised RCLError (a traceback and exit code 1, seen in the suite): now

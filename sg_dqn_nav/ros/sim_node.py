@@ -52,10 +52,12 @@ from rclpy.task import Future
 from msg_adapters import (EpisodeReport, StepReport, crowd_markers, goal_to_pose_stamped,
                           twist_to_velocity)
 from msg_adapters.cdr import clock_cdr, odometry_cdr, pointcloud_cdr, report_cdr
+from msg_adapters.detections import detections_to_pose_array, world_to_sensor
 from msg_adapters import topics as T
 from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
+from crowd_sim_node.detections import DetectorConfig, detect
 from crowd_sim_node.social import social_metrics
 
 from ..schema import require_non_negative, require_one_of, require_positive
@@ -114,6 +116,25 @@ class CrowdSimSettings:
     last states and reports, which nobody can resend once the node is gone; 0 = exit at once"""
     enable_stamped_cmd_vel: bool = False
     """read /cmd_vel as geometry_msgs/TwistStamped (a planner with enable_stamped_cmd_vel)"""
+    publish_detections: bool = False
+    """also publish what a people detector would see on people_detections (geometry_msgs/PoseArray in
+    sensor_frame_id): positions with detection_noise, detection_miss_rate and detection_false_rate"""
+    detection_noise: float = 0.05
+    """detections' Gaussian position noise per axis, m"""
+    detection_miss_rate: float = 0.1
+    """probability that a person is not detected in a frame"""
+    detection_false_rate: float = 0.0
+    """expected false detections per frame (within 5 m of the robot)"""
+    detection_seed: int = 0
+    """seeds the detections' noise (each episode: its own stream from this seed and its case id)"""
+    sensor_frame_id: str = "base_laser"
+    """frame of the detections: the sensor, mounted at (sensor_x, sensor_y, sensor_yaw) in the body frame"""
+    sensor_x: float = 0.0
+    """m"""
+    sensor_y: float = 0.0
+    """m"""
+    sensor_yaw: float = 0.0
+    """rad"""
     sim: str = ""
     """simulator settings 'KEY=VALUE;KEY=VALUE' (crowd_sim_node.config.SimConfig fields, reward.X, orca.X), as
     `sg-dqn-nav evaluate --sim`, e.g. 'timeout_rule=time_limit;reward.goal_radius=0.2'; '' = the scenario's
@@ -126,7 +147,15 @@ class CrowdSimSettings:
             require_non_negative(name, getattr(self, name))
         for name in ("episodes", "real_time_factor", "cmd_timeout"):
             require_positive(name, getattr(self, name))
+        detector_of(self)  # the detection settings are checked where they live
         sim_config_with("simple", _sim_settings(self.sim), "sim")  # a ValueError that names the bad setting
+
+
+
+def detector_of(p) -> DetectorConfig:
+    """The simulated detector of the node's parameters (the settings or their values)."""
+    return DetectorConfig(noise_std=p.detection_noise, miss_rate=p.detection_miss_rate,
+                          false_positive_rate=p.detection_false_rate)
 
 
 PARAMS = params_from(CrowdSimSettings)
@@ -162,6 +191,9 @@ class CrowdSimNode(Node):
                      for name in (T.CLOCK, T.ODOM, T.HUMANS, T.GOAL, T.STEP, T.EPISODE)}
         if p.publish_markers:
             self._pub[T.MARKERS] = self.create_publisher(T.TOPICS[T.MARKERS].msg_type, T.MARKERS, T.MARKER_QOS)
+        if p.publish_detections:
+            self._pub[T.PEOPLE] = self.create_publisher(T.TOPICS[T.PEOPLE].msg_type, T.PEOPLE, T.STATE_QOS)
+            self._detector = detector_of(p)
         self._cmd_sub = self.create_subscription(T.cmd_vel_spec(p.enable_stamped_cmd_vel).msg_type, T.CMD_VEL,
                                                  self._on_cmd, T.SIM_CMD_QOS)
 
@@ -264,6 +296,7 @@ class CrowdSimNode(Node):
 
     def _begin_episode(self, publish_goal: bool) -> None:
         self._obs = self.sim.reset(self.p.phase, self.case_id)
+        self._detection_rng = np.random.default_rng([self.p.detection_seed, self.case_id])
         self._episode_start_ns = self.now_ns
         self._rewards, self._min_seps, self._discomfort = [], [], 0
         self._states = [self._obs]  # the episode's states, for its social metrics (cleared every episode)
@@ -340,7 +373,12 @@ class CrowdSimNode(Node):
         # Written as CDR here (msg_adapters.cdr): what rclpy would build and serialize, in an eighth of the time
         self._state_cache = [clock_cdr(t), odometry_cdr(obs.robot, t, self.p.odom_frame_id, self.p.base_frame_id),
                              pointcloud_cdr(obs.humans, t, self.p.frame_id)]
-        for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS), self._state_cache):
+        if T.PEOPLE in self._pub:  # in the sensor frame, as a detector mounted on the robot reports them
+            seen = detect(obs.humans, obs.robot[0:2], self._detector, self._detection_rng)
+            mount = (self.p.sensor_x, self.p.sensor_y, self.p.sensor_yaw)
+            points = world_to_sensor(seen, obs.robot[0:2], float(obs.robot[8]), mount)
+            self._state_cache.append(detections_to_pose_array(points, t, self.p.sensor_frame_id))
+        for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS, T.PEOPLE), self._state_cache):
             self._pub[name].publish(msg)
         now = self._wall.now().nanoseconds
         if (T.MARKERS in self._pub and (terminal or now - self._markers_sent_ns >= self.p.marker_period * 1e9)
@@ -354,7 +392,7 @@ class CrowdSimNode(Node):
     def _resend_state(self) -> None:
         """Publish the awaited state again: a subscriber that matched just before the first publish
         may have missed it. Planners answer one command per stamp, so a repeat is harmless."""
-        for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS), self._state_cache):
+        for name, msg in zip((T.CLOCK, T.ODOM, T.HUMANS, T.PEOPLE), self._state_cache):
             self._pub[name].publish(msg)
         self._sent_ns = self._wall.now().nanoseconds
 
