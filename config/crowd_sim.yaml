@@ -13,8 +13,9 @@ crowd_sim:
     real_time_factor: 1.0       # sim seconds per wall second when lockstep is false
     cmd_timeout: 1.0            # lockstep: wall seconds to wait for a command before stepping with zero velocity;
                                 # otherwise: sim seconds after which a command is stale (robot stops)
-    wait_for_subscribers: 1     # before the first step, wait until /odom and /humans each have this many matched
-                                # subscribers (and, in lockstep, /cmd_vel a publisher); 0 = at once
+    wait_for_subscribers: 1     # before the first step, wait until /odom and /humans (or, with publish_detections,
+                                # people_detections) each have this many matched subscribers (and, in lockstep,
+                                # /cmd_vel a publisher); 0 = at once
     startup_timeout: 0.0        # wall seconds to wait for those subscribers before giving up (exit code 1); 0 waits
                                 # forever
     publish_markers: true       # publish the RViz MarkerArray on crowd_sim/markers

@@ -16,6 +16,15 @@ planner:
                                    # diff_drive_controller takes), stamped with the answered state's time and
                                    # base_frame_id; false = Twist (what crowd_sim and the recorder read)
     base_frame_id: base_link    # the robot's body frame: the frame of the stamped commands
+    people_input: cloud         # 'cloud': the crowd from /humans (sensor_msgs/PointCloud2 x, y, vx, vy, radius, id
+                                # in the odometry frame); 'detections': people from people_detections
+                                # (geometry_msgs/PoseArray, positions only, in a sensor frame or a world frame),
+                                # tracked into the crowd (sg_dqn_nav.tracking: ids, velocities, births and deaths)
+    sensor_x: 0.0               # detections: the sensor's mount in the body frame, m (used when the detections'
+                                # frame is not map / odom)
+    sensor_y: 0.0               # m
+    sensor_yaw: 0.0             # rad
+    person_radius: 0.3          # detections: the radius given to every tracked person, m
     robot_radius: 0.3           # robot radius, m
     v_pref: 1.0                 # robot preferred (and top) speed, m/s
     state_timeout: 0.5          # wall seconds without a new state after which a zero Twist is published

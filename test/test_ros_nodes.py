@@ -329,6 +329,25 @@ def test_the_simulator_publishes_what_a_mounted_detector_sees(context):
         CrowdSimNode(context=context, parameter_overrides=params(publish_detections=True, detection_miss_rate=1.0))
 
 
+def test_the_planner_navigates_on_people_tracked_from_a_mounted_detector(context):
+    mount = {"sensor_x": 0.2, "sensor_y": 0.05, "sensor_yaw": 0.4}
+    sim = CrowdSimNode(context=context, parameter_overrides=params(
+        lockstep=True, episodes=2, publish_detections=True, detection_noise=0.05, detection_miss_rate=0.1, **mount))
+    planner = PlannerNode(context=context, parameter_overrides=params(
+        policy="sg_dqn", lockstep=True, use_sim_time=True, people_input="detections", **mount))
+    seen = []
+    crowd = planner._crowd
+    planner._crowd = lambda robot: seen.append(crowd(robot)) or seen[-1]  # what the policy got, state by state
+    executor = executor_with(context, sim, planner)
+    assert spin_future(executor, sim.done, timeout_s=60, what="two episodes") == 0
+    assert [r.outcome for r in sim.records] == ["success", "success"]
+    truth = sim.cfg.human_num
+    assert max(len(c) for c in seen) == truth and sum(len(c) > 0 for c in seen) > 0.8 * len(seen)
+    assert np.isfinite(np.concatenate(seen)).all() and (np.concatenate(seen)[:, 4] == 0.3).all()
+    with pytest.raises(InvalidParameterValueException, match="people_input"):
+        PlannerNode(context=context, parameter_overrides=params(policy="orca", people_input="lidar"))
+
+
 def test_a_shutdown_while_the_simulator_flushes_is_not_an_error():
     """crowd_sim's exit waits for its readers' acknowledgements (flush); a Ctrl-C in that wait shuts the
     context down, and the next wait raised RCLError (a traceback and exit code 1, seen in the suite): now

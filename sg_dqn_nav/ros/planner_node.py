@@ -60,12 +60,15 @@ from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans
                           status_to_diagnostic_array, time_to_ns, velocity_to_twist)
 from msg_adapters import topics as T
 from msg_adapters.cdr import odometry_from_cdr, pointcloud_from_cdr
+from msg_adapters.detections import pose_array_to_points, sensor_to_world
+from msg_adapters.robot import WORLD_FRAMES
 from msg_adapters.stamps import ns_to_time
 
 from ..common.registry import POLICY_NAMES, method
 from ..common.settings import PlannerConfig
 from ..methods import make_policy
 from ..schema import require_non_negative, require_one_of, require_positive
+from ..tracking import PeopleTracker, TrackerConfig
 from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
@@ -80,6 +83,10 @@ planner node (sg_dqn_nav/ros/planner_node.py): the declared defaults, generated 
 (python -m sg_dqn_nav.ros.config_files --write config). Against the simulator add
   -p use_sim_time:=true   (and -p lockstep:=true for a lockstep simulator).
 """
+
+
+#: Where the planner's crowd comes from (``PlannerNodeSettings.people_input``).
+PEOPLE_INPUTS = ("cloud", "detections")
 
 
 @dataclass(frozen=True)
@@ -107,6 +114,18 @@ class PlannerNodeSettings:
     stamped with the answered state's time and base_frame_id; false = Twist (what crowd_sim and the recorder read)"""
     base_frame_id: str = "base_link"
     """the robot's body frame: the frame of the stamped commands"""
+    people_input: str = "cloud"
+    """'cloud': the crowd from /humans (sensor_msgs/PointCloud2 x, y, vx, vy, radius, id in the odometry frame);
+    'detections': people from people_detections (geometry_msgs/PoseArray, positions only, in a sensor frame or a
+    world frame), tracked into the crowd (sg_dqn_nav.tracking: ids, velocities, births and deaths)"""
+    sensor_x: float = 0.0
+    """detections: the sensor's mount in the body frame, m (used when the detections' frame is not map / odom)"""
+    sensor_y: float = 0.0
+    """m"""
+    sensor_yaw: float = 0.0
+    """rad"""
+    person_radius: float = 0.3
+    """detections: the radius given to every tracked person, m"""
     robot_radius: float = 0.3
     """robot radius, m"""
     v_pref: float = 1.0
@@ -127,6 +146,8 @@ class PlannerNodeSettings:
         require_one_of("policy", self.policy, POLICY_CHOICES)
         require_one_of("scenario", self.scenario, SCENARIOS)
         require_one_of("robot_kinematics", self.robot_kinematics, KINEMATICS)
+        require_one_of("people_input", self.people_input, PEOPLE_INPUTS)
+        require_positive("person_radius", self.person_radius)
         if not 0.0 < self.rotation_constraint <= math.pi:
             raise ValueError(f"rotation_constraint must be in (0, pi] rad, got {self.rotation_constraint}")
         if self.planning_depth < -1:
@@ -202,8 +223,13 @@ class PlannerNode(Node):
                                                     T.MARKER_QOS)
         # Raw, read by msg_adapters.cdr: the same fields as rclpy's messages in a tenth of the time (lockstep 1.09x)
         self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom_raw, T.PLANNER_STATE_QOS, raw=True)
-        self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw, T.PLANNER_STATE_QOS,
-                                 raw=True)
+        self._tracker = PeopleTracker(TrackerConfig(radius=p.person_radius))
+        self._tracked_ns = -1  # stamp of the last detections the tracker took
+        if p.people_input == "detections":  # the detections take the crowd's place in a state
+            self.create_subscription(T.TOPICS[T.PEOPLE].msg_type, T.PEOPLE, self._on_humans, T.PLANNER_STATE_QOS)
+        else:
+            self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw,
+                                     T.PLANNER_STATE_QOS, raw=True)
         self.create_subscription(T.TOPICS[T.GOAL].msg_type, T.GOAL, self._on_goal, T.LATCHED_QOS)
 
         self._odom = self._humans = None          # latest messages
@@ -295,6 +321,8 @@ class PlannerNode(Node):
             return
         if self.policy is not None:
             self.policy.reset()
+        self._tracker.reset()  # a new goal: a new episode (the simulator's people start elsewhere)
+        self._tracked_ns = -1
         self.get_logger().debug(f"new goal {self._goal}")
         self._on_state()  # a state that waited for its goal
 
@@ -330,7 +358,7 @@ class PlannerNode(Node):
             return Twist(), None
         try:
             robot = odometry_to_robot(self._odom, self._goal, self.p.robot_radius, self.p.v_pref)
-            humans, _ = pointcloud_to_humans(self._humans)
+            humans = self._crowd(robot)
             if math.dist(robot[0:2], self._goal) < self.p.goal_tolerance:
                 return Twist(), None
             velocity = np.asarray(self.policy.predict(robot, humans), dtype=np.float64)
@@ -345,6 +373,22 @@ class PlannerNode(Node):
                                     throttle_duration_sec=1.0)
             return Twist(), None
         return twist, (robot, humans)
+
+    def _crowd(self, robot: np.ndarray) -> np.ndarray:
+        """The crowd (N, 5) of the current state: the point cloud's, or the people tracked from the detections
+        (brought from their sensor frame into the odometry frame with the robot's pose of the same stamp and the
+        sensor's mount; the tracker takes each stamp once)."""
+        if self.p.people_input == "cloud":
+            return pointcloud_to_humans(self._humans)[0]
+        points = pose_array_to_points(self._humans)
+        if self._humans.header.frame_id not in WORLD_FRAMES:
+            points = sensor_to_world(points, robot[0:2], float(robot[8]),
+                                     (self.p.sensor_x, self.p.sensor_y, self.p.sensor_yaw))
+        if self._humans_ns > self._tracked_ns:
+            dt = 0.0 if self._tracked_ns < 0 else (self._humans_ns - self._tracked_ns) / 1e9
+            self._tracker.update(points, dt)
+            self._tracked_ns = self._humans_ns
+        return self._tracker.humans()[0]
 
     def _publish_attention(self, robot: np.ndarray, humans: np.ndarray) -> None:
         attention = getattr(self.policy, "attention", None)

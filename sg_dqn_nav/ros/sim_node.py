@@ -94,8 +94,8 @@ class CrowdSimSettings:
     """lockstep: wall seconds to wait for a command before stepping with zero velocity; otherwise: sim seconds
     after which a command is stale (robot stops)"""
     wait_for_subscribers: int = 1
-    """before the first step, wait until /odom and /humans each have this many matched subscribers (and, in
-    lockstep, /cmd_vel a publisher); 0 = at once"""
+    """before the first step, wait until /odom and /humans (or, with publish_detections, people_detections) each
+    have this many matched subscribers (and, in lockstep, /cmd_vel a publisher); 0 = at once"""
     startup_timeout: float = 0.0
     """wall seconds to wait for those subscribers before giving up (exit code 1); 0 waits forever"""
     publish_markers: bool = True
@@ -270,7 +270,10 @@ class CrowdSimNode(Node):
 
     def _check_startup(self) -> None:
         need = self.p.wait_for_subscribers
-        have = min(self._pub[T.ODOM].get_subscription_count(), self._pub[T.HUMANS].get_subscription_count())
+        crowd = self._pub[T.HUMANS].get_subscription_count()
+        if T.PEOPLE in self._pub:  # a planner may read the crowd from the detections instead
+            crowd = max(crowd, self._pub[T.PEOPLE].get_subscription_count())
+        have = min(self._pub[T.ODOM].get_subscription_count(), crowd)
         # Lockstep also needs this node's cmd_vel reader matched to a writer, or the first answer is lost.
         commander = not (self.p.lockstep and need) or self._cmd_sub.get_publisher_count() > 0
         if have >= need and commander:
