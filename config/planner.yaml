@@ -31,6 +31,9 @@ planner:
     goal_tolerance: 0.3         # distance to the goal under which the command is zero, m
     lockstep: false             # answer states only (no control timer, no watchdog zeros): for a lockstep simulator
     threads: 1                  # torch intra-op threads for the learned policies (one small decision per step)
+    autostart: true             # configure and activate at start-up (a plain node, `ros2 run sg_dqn_nav planner`);
+                                # false = wait in the unconfigured state for a lifecycle manager (~/change_state:
+                                # configure, activate, deactivate, cleanup)
     require_policy: true        # exit at start-up (code 2, one line) when the policy or its model cannot be loaded:
                                 # a robot must not run a planner that is not there; false = stay up, publish zero
                                 # velocity

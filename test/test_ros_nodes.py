@@ -614,3 +614,61 @@ def test_the_planner_decides_in_the_episode_frame_of_its_goal(context, tmp_path)
     expected = make_policy("sg_dqn", sim, str(model)).predict(bench_robot, pointcloud_to_humans(_cloud_of(HUMANS))[0])
     assert np.linalg.norm(expected) > 0.1
     np.testing.assert_allclose(twist_to_velocity(twist, robot[8]), rot @ expected, atol=1e-5)
+
+
+def _change(executor, client_node, transition_id: int) -> bool:
+    from lifecycle_msgs.srv import ChangeState
+
+    client = client_node.create_client(ChangeState, "/planner/change_state")
+    spin_until(executor, client.service_is_ready, what="the lifecycle service")
+    request = ChangeState.Request()
+    request.transition.id = transition_id
+    return spin_future(executor, client.call_async(request), what="a transition").success
+
+
+def _state(executor, client_node) -> str:
+    from lifecycle_msgs.srv import GetState
+
+    client = client_node.create_client(GetState, "/planner/get_state")
+    spin_until(executor, client.service_is_ready, what="the lifecycle service")
+    return spin_future(executor, client.call_async(GetState.Request()), what="the state").current_state.label
+
+
+def test_the_planner_follows_its_lifecycle_through_the_services(context):
+    from lifecycle_msgs.msg import Transition
+    from rclpy.node import Node
+
+    planner = _planner(context, lockstep=True, autostart=False)
+    manager, probe = Node("lifecycle_manager", context=context), StateProbe(context=context)
+    executor = executor_with(context, planner, manager, probe)
+    assert _state(executor, manager) == "unconfigured" and planner.policy is None
+    assert _change(executor, manager, Transition.TRANSITION_CONFIGURE)
+    assert _state(executor, manager) == "inactive"
+    probe.publish_goal(ROBOT[5:7])
+    spin_until(executor, lambda: probe.matched_with(planner), what="planner and probe matched")
+    probe.publish_state(ROBOT, HUMANS, 250_000_000)
+    spin_until(executor, lambda: planner._odom is not None and planner._humans is not None, what="the state")
+    assert probe.commands == []  # inactive: no command
+    answer = probe.next_command()
+    assert _change(executor, manager, Transition.TRANSITION_ACTIVATE)  # the waiting state is answered
+    assert math.hypot(*twist_to_velocity(spin_future(executor, answer), math.pi / 2)) > 0.1
+    stop = probe.next_command()
+    assert _change(executor, manager, Transition.TRANSITION_DEACTIVATE)
+    assert math.hypot(*twist_to_velocity(spin_future(executor, stop), math.pi / 2)) == 0.0  # one zero command
+    count = len(probe.commands)
+    probe.publish_state(ROBOT, HUMANS, 500_000_000)
+    spin_until(executor, lambda: planner._odom_ns == 500_000_000, what="the next state")
+    assert len(probe.commands) == count  # deactivated: not answered
+    assert _change(executor, manager, Transition.TRANSITION_CLEANUP)
+    assert _state(executor, manager) == "unconfigured" and planner.policy is None
+
+
+def test_a_lifecycle_planner_with_a_bad_model_fails_configure_and_stays_unconfigured(context, tmp_path):
+    from lifecycle_msgs.msg import Transition
+    from rclpy.node import Node
+
+    planner = _planner(context, policy="sg_dqn", model=str(tmp_path / "missing.pt"), autostart=False)
+    manager = Node("lifecycle_manager", context=context)
+    executor = executor_with(context, planner, manager)
+    assert not _change(executor, manager, Transition.TRANSITION_CONFIGURE)
+    assert _state(executor, manager) == "unconfigured" and "missing.pt" in planner.policy_error

@@ -53,7 +53,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 
 from crowd_sim_node.config import KINEMATICS, SCENARIOS, TIME_STEP, SimConfig
 from msg_adapters import (crowd_markers, odometry_to_robot, pointcloud_to_humans, pose_stamped_to_goal,
@@ -138,6 +138,9 @@ class PlannerNodeSettings:
     """answer states only (no control timer, no watchdog zeros): for a lockstep simulator"""
     threads: int = 1
     """torch intra-op threads for the learned policies (one small decision per step)"""
+    autostart: bool = True
+    """configure and activate at start-up (a plain node, `ros2 run sg_dqn_nav planner`); false = wait in the
+    unconfigured state for a lifecycle manager (~/change_state: configure, activate, deactivate, cleanup)"""
     require_policy: bool = True
     """exit at start-up (code 2, one line) when the policy or its model cannot be loaded: a robot must not run a
     planner that is not there; false = stay up, publish zero velocity"""
@@ -181,8 +184,14 @@ def build_policy(name: str, scenario: str, model: str, planning_depth: int, plan
     return make_policy(name, cfg, model or None, **kwargs)
 
 
-class PlannerNode(Node):
-    """Answers each crowd state with a velocity command (see the module docstring)."""
+class PlannerNode(LifecycleNode):
+    """Answers each crowd state with a velocity command (see the module docstring).
+
+    A lifecycle node, as a Nav2-style bring-up expects: **configure** builds and warms the policy and creates the
+    topics (a policy that cannot be built fails the transition with one line, unless ``require_policy`` is false:
+    then it configures with zero velocity only), **activate** starts answering states and the timers,
+    **deactivate** publishes one zero command and stops answering, **cleanup** / **shutdown** release the topics
+    and the policy. ``autostart`` (default) configures and activates at construction, as a plain node."""
 
     def __init__(self, **kwargs) -> None:
         super().__init__("planner", **kwargs)
@@ -195,6 +204,37 @@ class PlannerNode(Node):
         self.policy_error = ""
         self.warm_buckets: list[int] = []
         """Crowd-size buckets whose decision was prebuilt at start-up (learned policies)."""
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._active = False
+        self._topics: list = []  # what configure created and cleanup destroys
+        self._timers: list = []  # what activate created and deactivate destroys
+        self._reset_state()
+        if p.autostart:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                self.destroy_node()
+                raise PolicyUnavailable(self._configure_error)
+            self.trigger_activate()
+
+    def _reset_state(self) -> None:
+        self._odom = self._humans = None          # latest messages
+        self._odom_ns = self._humans_ns = -1      # and their stamps
+        self._goal: np.ndarray | None = None
+        self._answered_ns = -1                    # stamp of the last answered state (the newer of its two)
+        self._answered_odom_ns = self._answered_humans_ns = -1  # each topic's stamp in that state
+        self._last_cmd = Twist()
+        self._last_activity: int | None = None    # steady ns of the last state or command
+        self._stale = False
+        self.stale_messages = 0
+        """State messages refused as stale (backwards or repeated stamps)."""
+        self.resent_states = 0
+        """Lockstep: messages of the latest state received again (the simulator's resends), ignored."""
+        self._tracker = PeopleTracker(TrackerConfig(radius=self.p.person_radius))
+        self._tracked_ns = -1  # stamp of the last detections the tracker took
+
+    # ------------------------------------------------------------ lifecycle
+    def on_configure(self, state) -> TransitionCallbackReturn:
+        p = self.p
+        self.policy_error, self._configure_error = "", ""
         try:
             if method(p.policy).learned:
                 import torch
@@ -209,11 +249,14 @@ class PlannerNode(Node):
                 self.get_logger().info(f"decisions for 0..{MAX_WARM_HUMANS} humans prebuilt "
                                        f"(buckets {self.warm_buckets}) in {time.perf_counter() - t0:.2f} s")
         except Exception as exc:  # noqa: BLE001 - any failure to build must leave a safe node (or none)
+            self.policy = None
             self.policy_error = f"{type(exc).__name__}: {exc}"
             what = f"cannot build policy {p.policy!r} (model {p.model or 'shipped'!r}): {self.policy_error}"
             if p.require_policy:
-                self.destroy_node()
-                raise PolicyUnavailable(f"{what} (set require_policy:=false to run with zero velocity)") from None
+                self._configure_error = f"{what} (set require_policy:=false to run with zero velocity)"
+                if not p.autostart:  # (at autostart the executable prints it, once, as it exits)
+                    self.get_logger().error(self._configure_error)
+                return TransitionCallbackReturn.FAILURE
             self.get_logger().error(f"{what}; publishing zero velocity only")
 
         self._cmd_pub = self.create_publisher(TwistStamped if p.enable_stamped_cmd_vel else Twist, T.CMD_VEL,
@@ -221,37 +264,62 @@ class PlannerNode(Node):
         self._info_pub = self.create_publisher(T.TOPICS[T.PLANNER_INFO].msg_type, T.PLANNER_INFO, T.LATCHED_QOS)
         self._attention_pub = self.create_publisher(T.TOPICS[T.PLANNER_MARKERS].msg_type, T.PLANNER_MARKERS,
                                                     T.MARKER_QOS)
+        self._topics = [self._cmd_pub, self._info_pub, self._attention_pub]
         # Raw, read by msg_adapters.cdr: the same fields as rclpy's messages in a tenth of the time (lockstep 1.09x)
-        self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom_raw, T.PLANNER_STATE_QOS, raw=True)
-        self._tracker = PeopleTracker(TrackerConfig(radius=p.person_radius))
-        self._tracked_ns = -1  # stamp of the last detections the tracker took
+        self._topics.append(self.create_subscription(T.TOPICS[T.ODOM].msg_type, T.ODOM, self._on_odom_raw,
+                                                     T.PLANNER_STATE_QOS, raw=True))
         if p.people_input == "detections":  # the detections take the crowd's place in a state
-            self.create_subscription(T.TOPICS[T.PEOPLE].msg_type, T.PEOPLE, self._on_humans, T.PLANNER_STATE_QOS)
+            self._topics.append(self.create_subscription(T.TOPICS[T.PEOPLE].msg_type, T.PEOPLE, self._on_humans,
+                                                         T.PLANNER_STATE_QOS))
         else:
-            self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw,
-                                     T.PLANNER_STATE_QOS, raw=True)
-        self.create_subscription(T.TOPICS[T.GOAL].msg_type, T.GOAL, self._on_goal, T.LATCHED_QOS)
-
-        self._odom = self._humans = None          # latest messages
-        self._odom_ns = self._humans_ns = -1      # and their stamps
-        self._goal: np.ndarray | None = None
-        self._answered_ns = -1                    # stamp of the last answered state (the newer of its two)
-        self._answered_odom_ns = self._answered_humans_ns = -1  # each topic's stamp in that state
-        self._last_cmd = Twist()
-        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
-        self._last_activity: int | None = None    # steady ns of the last state or command
-        self._stale = False
-        self.stale_messages = 0
-        """State messages refused as stale (backwards or repeated stamps)."""
-        self.resent_states = 0
-        """Lockstep: messages of the latest state received again (the simulator's resends), ignored."""
-        self.create_timer(min(0.1, p.state_timeout / 2), self._on_watchdog, clock=self._wall)
-        if not p.lockstep:
-            self.create_timer(CONTROL_PERIOD_S, self._on_control_timer)  # node clock: sim time if use_sim_time
+            self._topics.append(self.create_subscription(T.TOPICS[T.HUMANS].msg_type, T.HUMANS, self._on_humans_raw,
+                                                         T.PLANNER_STATE_QOS, raw=True))
+        self._topics.append(self.create_subscription(T.TOPICS[T.GOAL].msg_type, T.GOAL, self._on_goal,
+                                                     T.LATCHED_QOS))
         self._publish_info()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state) -> TransitionCallbackReturn:
+        p = self.p
+        self._timers = [self.create_timer(min(0.1, p.state_timeout / 2), self._on_watchdog, clock=self._wall)]
+        if not p.lockstep:  # node clock: sim time if use_sim_time
+            self._timers.append(self.create_timer(CONTROL_PERIOD_S, self._on_control_timer))
+        self._active = True
         if self.policy is not None:
             self.get_logger().info(f"policy {p.policy} ready ({p.scenario}); answering states on "
                                    f"{self.resolve_topic_name(T.ODOM)} + {self.resolve_topic_name(T.HUMANS)}")
+        self._on_state()  # a complete state that arrived while inactive
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_deactivate(self, state) -> TransitionCallbackReturn:
+        self._stop()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_cleanup(self, state) -> TransitionCallbackReturn:
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state) -> TransitionCallbackReturn:
+        if self._active:
+            self._stop()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _stop(self) -> None:
+        """One zero command, then no more commands and no timers."""
+        self._active = False
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._timers = []
+        self._last_cmd = Twist()
+        self._send(self._last_cmd)
+
+    def _release(self) -> None:
+        for entity in self._topics:
+            (self.destroy_publisher if hasattr(entity, "publish") else self.destroy_subscription)(entity)
+        self._topics = []
+        self.policy, self.warm_buckets = None, []
+        self._reset_state()
 
     # --------------------------------------------------------------- inputs
     def _on_odom_raw(self, raw: bytes) -> None:
@@ -327,8 +395,8 @@ class PlannerNode(Node):
         self._on_state()  # a state that waited for its goal
 
     def _on_state(self) -> None:
-        if self._odom is None or self._humans is None:
-            return
+        if not self._active or self._odom is None or self._humans is None:
+            return  # (inactive: the latest state is kept, and answered when the node is activated)
         self._touch()
         if self._odom_ns == self._humans_ns and self._odom_ns > self._answered_ns and self._goal is not None:
             self._answer()
