@@ -168,7 +168,7 @@ def time_phases(scenario: str, S: int, updates: int) -> dict[str, float]:
         t.append(time.perf_counter())
         learner.optimizer.zero_grad()
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # the expected gradient-layout warning (sg_dqn_nav.learners)
+            warnings.simplefilter("ignore")  # the expected gradient-layout warning (sg_dqn_nav.common.optim)
             ((((target - q_sa) ** 2).mean(-1) + m_loss) * active).sum().backward()
         t.append(time.perf_counter())
         learner.optimizer.step(active)
