@@ -47,6 +47,7 @@ import inspect
 import math
 import sys
 import time
+from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
@@ -74,6 +75,8 @@ from .spin import run_node
 
 POLICY_CHOICES = POLICY_NAMES
 CONTROL_PERIOD_S = TIME_STEP
+LATENCIES_KEPT = 10_000
+"""Decision latencies the node keeps (for tests and benchmarks), the latest ones: 40 minutes at 4 decisions a second."""
 """The RL time step, s (ROS time)."""
 MAX_WARM_HUMANS = 50
 """Crowd sizes 0..this are answered by prebuilt decisions from the first state on (larger ones run eagerly)."""
@@ -198,8 +201,9 @@ class PlannerNode(LifecycleNode):
         self.p = p = declare_params_or_destroy(self, PARAMS)
         self._turn_period = CONTROL_PERIOD_S if p.robot_kinematics == "unicycle" else None
         """A unicycle robot is commanded linear.x and angular.z over one control step (msg_adapters.robot)."""
-        self.latencies_ms: list[float] = []
-        """Wall time from the arrival of the completing state message to the publish, per decision."""
+        self.latencies_ms: deque[float] = deque(maxlen=LATENCIES_KEPT)
+        """Wall time from the arrival of the completing state message to the publish, per decision (the latest
+        LATENCIES_KEPT: a planner that runs for days must not grow)."""
         self.policy = None
         self.policy_error = ""
         self.warm_buckets: list[int] = []
