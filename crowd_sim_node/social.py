@@ -71,6 +71,13 @@ def social_metrics(robot_xy: np.ndarray, robot_vel: np.ndarray, humans: np.ndarr
     return out
 
 
+def episode_social_metrics(robots: np.ndarray, humans: np.ndarray, time_step: float) -> dict[str, float]:
+    """:func:`social_metrics` of an episode's states as the simulator gives them: robot (T + 1, 9) [px, py, vx, vy,
+    radius, gx, gy, ...] (its velocities the commands that led to each state), humans (T + 1, N, 5)."""
+    robots = np.asarray(robots, dtype=np.float64)
+    return social_metrics(robots[:, 0:2], robots[:, 2:4], humans, float(robots[0, 4]), robots[0, 5:7], time_step)
+
+
 def _min_time_to_collision(rel: np.ndarray, rel_vel: np.ndarray, reach: np.ndarray) -> float:
     """min over states and humans of the first tau >= 0 with |rel + rel_vel tau| = reach (0 if overlapping)."""
     if rel.shape[1] == 0:

@@ -11,7 +11,7 @@ from crowd_sim_node.crowd_file import CrowdSpec
 from crowd_sim_node.detections import DetectorConfig, detect
 from crowd_sim_node.env import BatchCrowdSim, CrowdSim, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics
-from crowd_sim_node.social import social_metrics
+from crowd_sim_node.social import episode_social_metrics
 
 from .common.policy import Policy
 from .tracking import PeopleTracker, TrackerConfig, TrackingStats
@@ -37,9 +37,8 @@ def _run_from(sim: CrowdSim, policy: Policy, obs, case_id: int, trajectory: list
     policy.reset()
     rewards, min_seps, decision_ms = [], [], []
     discomfort_steps = 0
-    robots, crowds = [obs.robot.copy()], [obs.humans.copy()]  # every state, for the social metrics
-    if trajectory is not None:
-        trajectory.append((obs.robot.copy(), obs.humans.copy()))
+    states = trajectory if trajectory is not None else []  # every state, for the social metrics
+    states.append((obs.robot.copy(), obs.humans.copy()))
     while True:
         t0 = time.perf_counter()
         action = policy.predict(obs.robot, obs.humans)
@@ -49,14 +48,10 @@ def _run_from(sim: CrowdSim, policy: Policy, obs, case_id: int, trajectory: list
         min_seps.append(res.min_separation)
         discomfort_steps += int(res.discomfort)
         obs = res.observation
-        robots.append(obs.robot.copy())
-        crowds.append(obs.humans.copy())
-        if trajectory is not None:
-            trajectory.append((obs.robot.copy(), obs.humans.copy()))
+        states.append((obs.robot.copy(), obs.humans.copy()))
         if res.done:
-            states = np.stack(robots)
-            social = social_metrics(states[:, 0:2], states[:, 2:4], np.stack(crowds), float(states[0, 4]),
-                                    states[0, 5:7], sim.cfg.time_step)
+            social = episode_social_metrics(np.stack([r for r, _ in states]), np.stack([h for _, h in states]),
+                                            sim.cfg.time_step)
             return EpisodeRecord(case_id=int(case_id), outcome=res.outcome.name.lower(), time=res.time,
                                  rewards=rewards, discomfort_steps=discomfort_steps,
                                  min_separations=min_seps, decision_ms=decision_ms, social=social)

@@ -2,6 +2,7 @@
 bucket (:class:`TracedBuckets`) and the ``predict`` around them (:class:`TracedDecisionPolicy`)."""
 from __future__ import annotations
 
+import functools
 import warnings
 
 import numpy as np
@@ -97,9 +98,10 @@ class TracedDecisionPolicy:
     last_action: int | None = None
     _episode: EpisodeFrameTracker | None = None
 
-    @property
+    @functools.cached_property
     def kinematics(self) -> RobotKinematics:
-        """The robot the checkpoint was trained for (a unicycle's actions are relative to its heading)."""
+        """The robot the checkpoint was trained for (a unicycle's actions are relative to its heading); once, not
+        per decision."""
         return RobotKinematics.of(self.checkpoint.sim_config)
 
     @property

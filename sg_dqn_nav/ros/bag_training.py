@@ -44,7 +44,7 @@ class Transitions:
 def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None, input_frame: str = "goal") -> Transitions:
     """The transitions of one episode bag, actions indexed in the planning frame of ``input_frame``; ValueError when
     the bag is incomplete or inconsistent."""
-    from .bags import first_per_stamp, read_bag
+    from .bags import read_bag
 
     ep = read_bag(path, trajectory=True)
     record = ep.record()  # raises if steps are missing or disagree with the episode report
@@ -53,21 +53,15 @@ def episode_transitions(path: str | Path, sim_cfg: SimConfig | None = None, inpu
         raise ValueError(f"bag transitions are read for a holonomic robot (a bag has no headings); this robot is "
                          f"{cfg.robot_kinematics}")
     T = len(record.rewards)
-    # A lockstep simulator may resend an unanswered state: keep the first message of every stamp.
-    odom_keep = first_per_stamp(ep.stamps_ns)
-    ep.robot_xy = ep.robot_xy[odom_keep]
-    ep.humans = [ep.humans[i] for i in first_per_stamp(ep.humans_stamps_ns)]
-    if ep.robot_xy.shape[0] != T + 1 or len(ep.humans) != T + 1 or ep.goal is None:
+    pos, vel, crowds = ep.states(cfg.time_step)  # one state per stamp; v_k, k = 0..T
+    if pos.shape[0] != T + 1 or len(crowds) != T + 1 or ep.goal is None:
         raise ValueError(f"{path}: expected {T + 1} odometry and crowd messages and a goal, found "
-                         f"{ep.robot_xy.shape[0]} / {len(ep.humans)} / {'one' if ep.goal is not None else 'none'}")
-    dt = cfg.time_step
-    pos = ep.robot_xy
-    vel = np.vstack([np.zeros((1, 2)), np.diff(pos, axis=0) / dt])  # v_k, k = 0..T
+                         f"{pos.shape[0]} / {len(crowds)} / {'one' if ep.goal is not None else 'none'}")
     robot = np.empty((T + 1, 9))
     robot[:, 0:2], robot[:, 2:4] = pos, vel
     robot[:, 4], robot[:, 5:7] = cfg.robot_radius, np.asarray(ep.goal, float)[:2]
     robot[:, 7], robot[:, 8] = cfg.robot_v_pref, cfg.robot_theta
-    humans = np.stack([np.asarray(h, dtype=np.float64) for h in ep.humans])
+    humans = np.stack([np.asarray(h, dtype=np.float64) for h in crowds])
     # The executed velocity of step k in the goal frame of s_k: to_goal_frame rotates relative positions, so a
     # pseudo-human at p_k + v_{k+1} comes out at v_{k+1}; then snap it to the nearest action.
     if input_frame == "reference":  # actions fixed in the world (the episode frame of the benchmark)

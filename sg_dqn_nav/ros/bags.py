@@ -129,16 +129,22 @@ class BagEpisode:
                              discomfort_steps=discomfort, min_separations=[s.min_separation for s in self.steps],
                              social=self.social(r.time_step) if len(self.robot_xy) else None)
 
-    def social(self, time_step: float) -> dict | None:
-        """The episode's social-navigation metrics (``crowd_sim_node.social``) from its odometry and crowd (read
-        with ``trajectory``), the robot's velocities from its positions; None when the bag does not hold one state
-        per step."""
+    def states(self, time_step: float) -> tuple[np.ndarray, np.ndarray, list]:
+        """The robot's positions (K, 2), its velocities (K, 2) from them (the step that led to each state; 0 at the
+        start) and the crowds (K arrays (N, 5)), one per stamp (a lockstep simulator may resend an unanswered state:
+        its first message of every stamp is kept). Read with ``trajectory``."""
         robot_xy = self.robot_xy[first_per_stamp(self.stamps_ns)]
         humans = [self.humans[i] for i in first_per_stamp(self.humans_stamps_ns)]
+        velocity = np.vstack([np.zeros((1, 2)), np.diff(robot_xy, axis=0) / time_step])
+        return robot_xy, velocity, humans
+
+    def social(self, time_step: float) -> dict | None:
+        """The episode's social-navigation metrics (``crowd_sim_node.social``) from its :meth:`states`; None when
+        the bag does not hold one state per step."""
+        robot_xy, velocity, humans = self.states(time_step)
         steps = len(self.steps)
         if len(robot_xy) != steps + 1 or len(humans) != steps + 1 or self.goal is None or steps < 1:
             return None
-        velocity = np.vstack([np.zeros((1, 2)), np.diff(robot_xy, axis=0) / time_step])
         radius = float(self.metadata.get("robot_radius", SimConfig().robot_radius))
         return social_metrics(robot_xy, velocity, np.stack(humans), radius, np.asarray(self.goal)[:2], time_step)
 

@@ -58,7 +58,7 @@ from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
 from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
 from crowd_sim_node.detections import DetectorConfig, detect
-from crowd_sim_node.social import social_metrics
+from crowd_sim_node.social import episode_social_metrics
 
 from ..schema import require_non_negative, require_one_of, require_positive
 from .params import declare_params_or_destroy, params_from
@@ -337,9 +337,8 @@ class CrowdSimNode(Node):
 
     def _end_episode(self, outcome: Outcome, time: float) -> None:
         name = outcome.name.lower()
-        robot = np.stack([s.robot for s in self._states])
-        social = social_metrics(robot[:, 0:2], robot[:, 2:4], np.stack([s.humans for s in self._states]),
-                                self.cfg.robot_radius, robot[0, 5:7], self.cfg.time_step)
+        social = episode_social_metrics(np.stack([s.robot for s in self._states]),
+                                        np.stack([s.humans for s in self._states]), self.cfg.time_step)
         record = EpisodeRecord(case_id=self.case_id, outcome=name, time=time, rewards=list(self._rewards),
                                discomfort_steps=self._discomfort, min_separations=list(self._min_seps),
                                social=social)
