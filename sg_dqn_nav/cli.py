@@ -311,6 +311,19 @@ def _cmd_bag_metrics(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_bag_repair(args: argparse.Namespace) -> int:
+    from .ros.bags import repair_bags, unfinished_bag_folders
+
+    if not args.folder.is_dir():
+        raise FileNotFoundError(f"no such folder: {args.folder}")
+    if not unfinished_bag_folders(args.folder):
+        print(f"no open bags in {args.folder}: nothing to repair")
+        return 0
+    for open_folder, bag, outcome in repair_bags(args.folder):
+        print(f"{open_folder} -> {bag} ({outcome})")
+    return 0
+
+
 def _parse_overrides(items: list[str]) -> dict:
     """``KEY=VALUE`` pairs for TrainConfig fields, converted to each field's type."""
     import dataclasses
@@ -549,11 +562,18 @@ def _add_bag_metrics_parser(sub) -> None:
     p.set_defaults(func=_cmd_bag_metrics)
 
 
+def _add_bag_repair_parser(sub) -> None:
+    p = sub.add_parser("bag-repair", help="close the bags a killed recorder left open (.partial folders) into "
+                                          "ordinary bags, up to their last whole chunk")
+    p.add_argument("folder", type=Path, help="the recorder's output_dir")
+    p.set_defaults(func=_cmd_bag_repair)
+
+
 #: Every subcommand, in the order ``--help`` lists them: each adds its parser (flags and handler).
 SUBCOMMAND_PARSERS = (
     _add_orca_parser, _add_evaluate_parser, _add_table_parser, _add_train_parser, _add_sweep_parser,
     _add_archive_parser, _add_render_parser, _add_figures_parser, _add_curves_parser, _add_select_parser,
-    _add_bag_metrics_parser)
+    _add_bag_metrics_parser, _add_bag_repair_parser)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,5 +1,6 @@
 """The recorder's bags: one per episode, readable by rosbags and by the mcap reader, holding every
 step, and giving back the simulator's own metrics exactly (``sg-dqn-nav bag-metrics``)."""
+import json
 import math
 import time
 
@@ -182,7 +183,8 @@ def test_a_bag_waits_for_the_planners_late_info_to_name_its_policy(tmp_path, mon
         spin_until(executor, lambda: recorder.episodes_received >= 1, what="all of the first episode")
         for _ in range(20):  # the recorder's timer runs its bag writing meanwhile
             executor.spin_once(timeout_sec=0.02)
-        assert list(tmp_path.iterdir()) == []  # the first episode is complete but not written without its policy
+        # the first episode is complete but its bag is not closed without its policy (it is still .partial)
+        assert [p.name for p in tmp_path.iterdir() if not p.name.endswith(".partial")] == []
         real_publish_info(planner)
         spin_until(executor, lambda: (tmp_path / "simple_test_case0000").is_dir(),
                    what="the first bag, once the info is in")
@@ -213,26 +215,26 @@ def test_throttled_markers_do_not_hold_back_or_flag_a_finished_episode(tmp_path,
         assert ep.counts.get(f"/{T.MARKERS}") == 1  # the first state's only
 
 
-def test_a_ctrl_c_during_a_bag_write_loses_nothing(tmp_path, monkeypatch):
-    """A KeyboardInterrupt in the middle of writing a finished episode's bag: the episode stays queued, the
-    half-written folder is only a ``.partial`` one, and close() writes the whole episode under its name."""
+def test_a_ctrl_c_while_a_finished_episodes_bag_is_closed_loses_nothing(tmp_path, monkeypatch):
+    """A KeyboardInterrupt as a finished episode's bag is being closed: the episode stays queued, its folder is
+    only a ``.partial`` one, and close() closes it, whole, under its name."""
     from rosbags.rosbag2 import Writer
 
-    real_write, calls = Writer.write, {"n": 0}
+    real_close, calls = Writer.close, {"n": 0}
 
-    def interrupted_write(self, *args, **kwargs):
+    def interrupted_close(self):
         calls["n"] += 1
-        if calls["n"] == 40:  # the first bag, part-way
+        if calls["n"] == 1:
             raise KeyboardInterrupt
-        return real_write(self, *args, **kwargs)
+        return real_close(self)
 
-    monkeypatch.setattr(Writer, "write", interrupted_write)
+    monkeypatch.setattr(Writer, "close", interrupted_close)
     with ros_context() as (context, _):
         simulator, planner, recorder = _nodes(context, tmp_path, 1)
         executor = executor_with(context, simulator, planner, recorder)
         with pytest.raises(KeyboardInterrupt):
             spin_future(executor, simulator.done, timeout_s=60, what="the episode")
-            spin_until(executor, lambda: False, timeout_s=10, what="the bag write")
+            spin_until(executor, lambda: False, timeout_s=10, what="the bag close")
         assert [p.name for p in tmp_path.iterdir()] == ["simple_test_case0000.partial"]
         [path] = recorder.close()  # what run_node's exit does after Ctrl-C
         records = simulator.records
@@ -241,6 +243,35 @@ def test_a_ctrl_c_during_a_bag_write_loses_nothing(tmp_path, monkeypatch):
     assert path.name == "simple_test_case0000" and sorted(p.name for p in tmp_path.iterdir()) == [path.name]
     assert custom_metadata(path)["outcome"] in ("success", "collision", "timeout")
     assert read_bag(path).record().rewards == records[0].rewards
+
+
+def test_a_ctrl_c_inside_a_message_write_neither_loses_nor_repeats_a_message(tmp_path, monkeypatch):
+    """A KeyboardInterrupt in the middle of writing a batch of an episode's messages: what was written stays,
+    the rest stays pending, and close() writes the rest once (every step report exactly once)."""
+    from rosbags.rosbag2 import Writer
+
+    real_write, calls = Writer.write, {"n": 0}
+
+    def interrupted_write(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 40:  # part-way through the episode
+            raise KeyboardInterrupt
+        return real_write(self, *args, **kwargs)
+
+    monkeypatch.setattr(Writer, "write", interrupted_write)
+    with ros_context() as (context, _):
+        simulator, planner, recorder = _nodes(context, tmp_path, 1)
+        executor = executor_with(context, simulator, planner, recorder)
+        with pytest.raises(KeyboardInterrupt):
+            spin_until(executor, lambda: False, timeout_s=30, what="the interrupted write")
+        [path] = recorder.close()
+        received = recorder.steps_received
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    assert custom_metadata(path)["outcome"] == "incomplete" and calls["n"] > 40
+    ep = read_bag(path)
+    assert [s.step for s in ep.steps] == list(range(1, received + 1))
+    assert ep.stamps_ns == sorted(set(ep.stamps_ns)) and len(ep.stamps_ns) in (received, received + 1)
 
 
 def test_bag_typestore_knows_every_recorded_type():
@@ -295,7 +326,7 @@ def test_training_prefilled_from_bags(run, tmp_path):
 
 def _broken_copies(run, tmp_path):
     """The recorded bags plus a cut one, one with a garbage metadata.yaml, one that is valid YAML of another
-    shape, and a folder a killed recorder left (an .mcap, no metadata.yaml)."""
+    shape, and a folder with a whole .mcap and no metadata.yaml (what a kill between the two leaves)."""
     import shutil
 
     out, bags, _ = run
@@ -319,16 +350,17 @@ def test_bag_metrics_skips_bad_bags_with_their_reason_and_strict_fails(run, tmp_
     folder, broken = _broken_copies(run, tmp_path)
     groups = bag_metrics(folder)
     key, got, metrics = groups[0]
-    assert key["bags"] == EPISODES and key["skipped"] == 4
-    assert [r.rewards for r in got] == [r.rewards for r in records]  # the good bags still count, exactly
+    assert key["bags"] == EPISODES + 1 and key["skipped"] == 3
+    # the good bags still count, exactly, and the episode in the folder without metadata is read from its .mcap
+    assert [r.case_id for r in got] == [0, 0, 1] and all(r.rewards == records[r.case_id].rewards for r in got)
     reasons = dict(key["skipped_bags"])
     assert "unreadable bag" in reasons[str(broken["cut"])]
     assert "not valid YAML" in reasons[str(broken["garbage"])]
     assert "not a rosbag2 metadata file" in reasons[str(broken["other_yaml"])]
-    assert "unfinished bag" in reasons[str(broken["killed"])]
+    assert [path for path, _ in key["recovered"]] == [str(broken["killed"])]
     assert cli_main(["bag-metrics", str(folder)]) == 0
     text = capsys.readouterr().out
-    assert "skipped 4 bag(s):" in text and str(broken["cut"]) in text
+    assert "skipped 3 bag(s):" in text and str(broken["cut"]) in text and "recovered 1 bag(s):" in text
     assert cli_main(["bag-metrics", str(folder), "--strict"]) == 2
     assert "Traceback" not in capsys.readouterr().err
     assert cli_main(["bag-metrics", str(broken["cut"])]) == 2  # nothing readable: a message, exit 2
@@ -456,3 +488,205 @@ def test_stamped_commands_drive_the_simulator_and_are_recorded_with_their_stamps
     # one command per state the simulator stepped on, stamped with that state's time (0, 0.25 s, ...)
     assert [s.sec * 10**9 + s.nanosec for s in stamps][:len(records[0].rewards)] == [
         250_000_000 * k for k in range(len(records[0].rewards))]
+
+
+def _snapshot_open_bags(recorder_dir, into):
+    """Copy the recorder's open (.partial) bag folders as they are on disk now: what a SIGKILL would leave."""
+    import shutil
+
+    from sg_dqn_nav.ros.bags import PARTIAL_SUFFIX
+
+    into.mkdir()
+    for folder in recorder_dir.glob(f"*{PARTIAL_SUFFIX}"):
+        shutil.copytree(folder, into / folder.name)
+    return sorted(into.iterdir())
+
+
+def test_an_open_bag_reads_back_up_to_its_last_chunk_wherever_it_is_cut(tmp_path):
+    """Mid-episode, the open bag on disk holds every step but the last one or two (one flushed chunk per
+    batch); cut at any byte, it reads back as a prefix of the steps, never as garbage or an error."""
+    from sg_dqn_nav.ros.bags import read_cut_bag
+
+    with ros_context() as (context, _):
+        simulator, planner, recorder = _nodes(context, tmp_path / "rec", 1)
+        executor = executor_with(context, simulator, planner, recorder)
+        spin_until(executor, lambda: recorder.steps_received >= 12, what="twelve recorded steps")
+        received = recorder.steps_received
+        [snapshot] = _snapshot_open_bags(tmp_path / "rec", tmp_path / "killed")
+        recorder.close()
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    ep = read_cut_bag(snapshot)
+    assert ep.cut and ep.report is None and ep.metadata["outcome"] == "cut" and ep.metadata["case_id"] == "0"
+    assert [s.step for s in ep.steps] == list(range(1, len(ep.steps) + 1)) and len(ep.steps) >= received - 2
+    assert len(ep.robot_xy) >= len(ep.steps)  # the states up to the last written step, the first one included
+    mcap = next(snapshot.glob("*.mcap"))
+    data = mcap.read_bytes()
+    readable = []
+    for cut in range(8, len(data) + 1, max(1, len(data) // 97)):
+        mcap.write_bytes(data[:cut])
+        steps = [s.step for s in read_cut_bag(snapshot).steps]
+        assert steps == list(range(1, len(steps) + 1))
+        readable.append(len(steps))
+    assert readable == sorted(readable) and readable[0] == 0 and readable[-1] >= received - 3
+
+
+def test_an_open_bag_keeps_the_metadata_learned_after_it_opened(tmp_path):
+    """A bag opened before the planner's info came (a restarted recorder's history bags) is told the policy
+    later: killed open, it reads back with it; closed, the file is gone and metadata.yaml holds what close got."""
+    from sg_dqn_nav.ros.bags import OPEN_METADATA, PARTIAL_SUFFIX, BagWriter, read_cut_bag
+
+    bag = BagWriter(tmp_path, "simple_test_case0007")
+    assert read_cut_bag(bag.partial).metadata["policy"] == "unknown"
+    bag.note_metadata({"policy": "sg_dqn"})
+    assert bag.partial.name.endswith(PARTIAL_SUFFIX) and read_cut_bag(bag.partial).metadata["policy"] == "sg_dqn"
+    path = bag.close({"policy": "sg_dqn", "outcome": "success"})
+    assert not (path / OPEN_METADATA).exists() and custom_metadata(path)["policy"] == "sg_dqn"
+
+
+def test_bag_repair_closes_open_bags_into_ordinary_ones(tmp_path, monkeypatch, capsys):
+    """A finished episode whose bag was still open (waiting to be closed) at a kill, and the episode in
+    progress: ``bag-metrics`` counts the first and reports the second as cut; ``bag-repair`` turns both into
+    ordinary bags (readable by rosbags and the mcap reader) with the same metrics."""
+    from mcap.reader import make_reader
+
+    from sg_dqn_nav.ros.bags import OPEN_METADATA, BadBag, read_cut_bag
+
+    monkeypatch.setattr(RecorderNode, "_complete", lambda self, episode: False)  # every bag waits to be closed
+    with ros_context() as (context, _):
+        simulator, planner, recorder = _nodes(context, tmp_path / "rec", 2, {"split_grace": 600.0})
+        executor = executor_with(context, simulator, planner, recorder)
+        spin_until(executor, lambda: len(simulator.records) == 1 and recorder.episodes_received == 1
+                   and recorder.steps_received >= len(simulator.records[0].rewards) + 5,
+                   what="the first episode in and the second running")
+        for _ in range(5):
+            executor.spin_once(timeout_sec=0.02)
+        folders = _snapshot_open_bags(tmp_path / "rec", tmp_path / "killed")
+        first_record = simulator.records[0]
+        recorder.close()
+        for node in (simulator, planner, recorder):
+            node.destroy_node()
+    assert [f.name for f in folders] == ["simple_test_case0000.partial", "simple_test_case0001.partial"]
+    assert read_cut_bag(folders[1]).metadata["policy"] == "orca"
+    (folders[1] / OPEN_METADATA).write_text("[1, 2]")  # not the recorder's: named, not taken
+    with pytest.raises(BadBag, match="open_metadata.json: not the recorder's metadata"):
+        read_cut_bag(folders[1])
+    (folders[1] / OPEN_METADATA).write_text(json.dumps({"policy": "orca"}))
+    [(key, [record], _)] = bag_metrics(tmp_path / "killed")
+    assert record.rewards == first_record.rewards and [p for p, _ in key["recovered"]] == [str(folders[0])]
+    [(_, cut_message)] = key["skipped_bags"]
+    assert cut_message.startswith(f"{folders[1]}: cut: the recorder was killed during this episode (case 1")
+    assert cli_main(["bag-repair", str(tmp_path / "killed")]) == 0
+    assert "simple_test_case0000.partial -> " in capsys.readouterr().out
+    bags = find_bags(tmp_path / "killed")
+    assert [b.name for b in bags] == ["simple_test_case0000", "simple_test_case0001"]
+    assert [custom_metadata(b)["outcome"] for b in bags] == [first_record.outcome, "cut"]
+    # the planner's latched info is in the first bag only: the second knows its policy from its open folder's
+    # metadata (a killed run's recovered bags once said "unknown" and bag-metrics split them off)
+    assert [custom_metadata(b)["policy"] for b in bags] == ["orca", "orca"]
+    assert all(custom_metadata(b)["repaired"] == "true" for b in bags)
+    [(key, [record], _)] = bag_metrics(tmp_path / "killed")
+    assert record.rewards == first_record.rewards and not key["recovered"]
+    for bag in bags:
+        with open(next(bag.glob("*.mcap")), "rb") as f:
+            assert sum(1 for _ in make_reader(f).iter_messages()) == sum(read_bag(bag).counts.values())
+    assert cli_main(["bag-repair", str(tmp_path / "killed")]) == 0  # idempotent: nothing left to repair
+    assert "nothing to repair" in capsys.readouterr().out
+
+
+@pytest.fixture(scope="module")
+def live_messages(tmp_path_factory):
+    """The messages a recorder took from a live 4-episode lockstep run, in arrival order, and the records."""
+    taken = []
+    real_on_message = RecorderNode._on_message
+
+    def taking(self, name, resolved, qos, raw, info):
+        taken.append((name, resolved, qos, raw, info))
+        real_on_message(self, name, resolved, qos, raw, info)
+
+    RecorderNode._on_message = taking
+    try:
+        _, records = _record(tmp_path_factory.mktemp("live"), 4)
+    finally:
+        RecorderNode._on_message = real_on_message
+    return taken, records
+
+
+@pytest.mark.parametrize("order", ["reports_first", "steps_first", "states_first", "shuffled_0", "shuffled_1",
+                                   "shuffled_2", "late_joiner_0", "late_joiner_1", "late_joiner_2",
+                                   "late_joiner_3"])
+@pytest.mark.parametrize("split_grace", [60.0, 1e-9])
+def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live_messages, tmp_path, order,
+                                                                             split_grace):
+    """The recorder is fed a live run's messages with the topics interleaved in another order (each topic's own
+    order kept, as DDS delivers them), or as a late joiner gets them (the transient-local history of reports
+    first, the states from some step of the second episode on). Every bag holds one episode: one report, its
+    own steps and states, each exactly once; every episode that was received whole is a whole bag."""
+    import random
+
+    taken, records = live_messages
+    by_topic: dict[str, list] = {}
+    for args in taken:
+        by_topic.setdefault(args[0], []).append(args)
+    rng = random.Random(order)
+    if order.startswith("late_joiner"):
+        stamps = sorted({m[4]["source_timestamp"] for m in by_topic[T.ODOM]})
+        # states from a third (or two thirds) of the run on; reports from the start
+        join = stamps[len(by_topic[T.ODOM]) * (1 + int(order[-1]) % 2) // 3]
+        kept = {name: [m for m in msgs if name in (T.STEP, T.EPISODE, T.PLANNER_INFO, T.CMD_VEL)
+                       or m[4]["source_timestamp"] >= join] for name, msgs in by_topic.items()}
+        first_steps = len(records[0].rewards)
+        drop = rng.randrange(first_steps + 1, first_steps + len(records[1].rewards))  # from inside episode 2
+        kept[T.STEP] = kept[T.STEP][drop:]
+        by_topic = kept
+    feed = []
+    if order in ("reports_first", "steps_first", "states_first", "late_joiner_0"):
+        first = {"reports_first": [T.EPISODE], "steps_first": [T.STEP], "states_first": [T.ODOM, T.HUMANS],
+                 "late_joiner_0": [T.EPISODE, T.STEP]}[order]
+        for name in first:
+            feed += by_topic[name]
+        kept = {id(a) for msgs in by_topic.values() for a in msgs}
+        feed += [args for args in taken if args[0] not in first and id(args) in kept]
+    else:  # runs of 1 to 60 messages of one topic at a time
+        queues = {name: list(msgs) for name, msgs in by_topic.items()}
+        while queues:
+            name = rng.choice(sorted(queues))
+            n = rng.randint(1, 60)
+            feed += queues[name][:n]
+            del queues[name][:n]
+            if not queues[name]:
+                del queues[name]
+    assert sorted(id(a) for a in feed) == sorted(id(a) for msgs in by_topic.values() for a in msgs)
+    with ros_context() as (context, _):
+        recorder = RecorderNode(context=context, parameter_overrides=params(
+            output_dir=str(tmp_path), use_sim_time=True, split_grace=split_grace))
+        planner = Node("a_planner", context=context)  # still publishing: the recorder waits for its commands
+        planner.create_publisher(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, T.CMD_QOS)
+        deadline = time.monotonic() + 10
+        while recorder.count_publishers(f"/{T.CMD_VEL}") < 1:
+            assert time.monotonic() < deadline, "the recorder never saw the command publisher"
+            time.sleep(0.01)
+        for args in feed:
+            recorder._on_message(*args)
+        bags = recorder.close()
+        for node in (recorder, planner):
+            node.destroy_node()
+    steps_by_case = {}
+    for bag in bags:
+        ep = read_bag(bag)
+        if bag.name.startswith("late_messages"):  # after split_grace: what came later than its episode's close
+            assert split_grace < 1 and custom_metadata(bag)["outcome"] == "late"
+            continue
+        cases = {s.case_id for s in ep.steps} | ({ep.report.case_id} if ep.report else set())
+        assert len(cases) <= 1, (bag.name, cases)
+        assert len({s.step for s in ep.steps}) == len(ep.steps)  # none twice
+        for s in ep.steps:
+            steps_by_case.setdefault(s.case_id, []).append(s.step)
+        if ep.report is not None and ep.report.steps == len(ep.steps) and ep.stamps_ns \
+                and ep.stamps_ns[0] == ep.report.start_ns:
+            assert ep.record().rewards == records[ep.report.case_id].rewards
+    for case, steps in steps_by_case.items():
+        assert sorted(steps) == sorted(set(steps)), case  # no step in two bags
+    if not order.startswith("late_joiner") and split_grace > 1:
+        assert sorted(steps_by_case) == [0, 1, 2, 3]
+        assert [read_bag(b).record().rewards for b in sorted(bags)] == [r.rewards for r in records]

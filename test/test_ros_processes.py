@@ -13,11 +13,11 @@ import pytest
 
 pytest.importorskip("rclpy")
 
-from msg_adapters import StepReport, from_diagnostic_array  # noqa: E402
+from msg_adapters import EpisodeReport, StepReport, from_diagnostic_array  # noqa: E402
 from msg_adapters import topics as T  # noqa: E402
 from sg_dqn_nav.ros.bags import custom_metadata, find_bags, read_bag  # noqa: E402
 from sg_dqn_nav.ros.executables import NODE_EXECUTABLES, find_executable, package_prefix  # noqa: E402
-from sg_dqn_nav.ros.testing import executor_with, ros_context, spin_until  # noqa: E402
+from sg_dqn_nav.ros.testing import SpinTimeout, executor_with, ros_context, spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -50,10 +50,11 @@ def _start_collecting(args: list[str], env: dict) -> tuple[subprocess.Popen, lis
     return proc, lines
 
 
-def _start_recorder(output_dir, env: dict) -> tuple[subprocess.Popen, list[str]]:
-    """The recorder process on sim time, and its output lines as they come."""
+def _start_recorder(output_dir, env: dict, *params: str) -> tuple[subprocess.Popen, list[str]]:
+    """The recorder process on sim time (``params``: more ``name:=value``), and its output lines as they come."""
+    extra = [arg for param in params for arg in ("-p", param)]
     return _start_collecting([str(find_executable("recorder")), "--ros-args", "-p", f"output_dir:={output_dir}",
-                              "-p", "use_sim_time:=true"], env)
+                              "-p", "use_sim_time:=true", *extra], env)
 
 
 def _start_orca_planner(env: dict) -> subprocess.Popen:
@@ -152,53 +153,6 @@ if __name__ == "__main__":
     sys.exit(pytest.main([__file__, "-v"]))
 
 
-def test_a_killed_recorder_loses_at_most_the_episode_in_progress(tmp_path):
-    """SIGKILL of the recorder process after its first episode's bag was written, in the middle of the
-    second episode: the first bag is complete and readable with rosbags and with the mcap reader; nothing
-    of the second is taken for a bag (at most a folder that bag-metrics reports as unfinished)."""
-    from mcap.reader import make_reader
-
-    from sg_dqn_nav.ros.bags import bag_metrics
-
-    with ros_context() as (context, domain):
-        env = _env(domain)
-        recorder, recorder_lines = _start_recorder(tmp_path, env)
-        planner = _start_orca_planner(env)
-        from rclpy.node import Node
-
-        probe = Node("kill_probe", context=context)
-        probe_steps = []
-        probe.create_subscription(T.TOPICS[T.STEP].msg_type, T.STEP,
-                                  lambda m: probe_steps.append(from_diagnostic_array(m, StepReport)), T.REPORT_QOS)
-        for name in (T.ODOM, T.HUMANS):  # the simulator also waits for this probe (3 subscribers)
-            probe.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
-        # Many episodes, so that the simulator is still running when the recorder is killed.
-        sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
-                                "-p", "wait_for_subscribers:=3", "-p", "episodes:=100"],
-                               env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-        try:
-            # the first bag is in place and the second episode is under way
-            spin_until(executor_with(context, probe),
-                       lambda: any("wrote " in line for line in recorder_lines)
-                       and any(s.case_id >= 1 and s.step >= 3 for s in probe_steps),
-                       timeout_s=60, what="a written bag and the next episode running")
-            recorder.kill()
-            recorder.wait(timeout=15)
-        finally:
-            _interrupt_all(sim, planner, recorder)
-    bags = find_bags(tmp_path)
-    assert [custom_metadata(b)["case_id"] for b in bags][:1] == ["0"]
-    first = read_bag(bags[0])
-    assert first.record().case_id == 0 and len(first.steps) == first.report.steps  # complete
-    mcap_file = next(bags[0].glob("*.mcap"))
-    with open(mcap_file, "rb") as f:
-        assert sum(1 for _ in make_reader(f).iter_messages()) == sum(first.counts.values())
-    groups = bag_metrics(tmp_path)
-    assert groups[0][0]["bags"] == len(bags) and all(b.name.startswith("simple_test_case") for b in bags)
-    for _, message in groups[0][0]["skipped_bags"]:
-        assert "unfinished bag" in message  # only what a kill mid-write leaves
-
-
 def _pids_with(env_entry: bytes) -> set[int]:
     """Processes whose environment holds ``env_entry`` (e.g. b"ROS_DOMAIN_ID=42")."""
     found = set()
@@ -236,60 +190,152 @@ def test_a_killed_demo_leaves_no_node_running(tmp_path):
         time.sleep(0.2)
 
 
-def test_a_recorder_killed_inside_a_bag_write_leaves_every_earlier_bag_whole(tmp_path):
-    """A real SIGKILL inside a bag write: the recorder is frozen (SIGSTOP) as soon as a ``.partial`` folder
-    appears, and killed only if the folder is still there, i.e. the write is under way (otherwise it is let go
-    and the next write is tried). Every bag written before is complete and readable with rosbags and the mcap
-    reader; the interrupted one is the ``.partial`` folder, which bag-metrics reports, not a bag."""
-    from mcap.reader import make_reader
+_CLOSED_BAGS: dict = {}
+"""Closed bags read so far, by path (a closed bag does not change: the kill test polls its folders often)."""
+
+
+def _episodes_on_disk(folder, open_only: bool = False) -> list:
+    """Every episode under ``folder`` (only the open (.partial) bags a kill left, if ``open_only``), by case."""
+    from sg_dqn_nav.ros.bags import BadBag, unfinished_bag_folders
+
+    episodes = []
+    if folder.is_dir() and any(p.is_dir() for p in folder.iterdir()):
+        for path in [] if open_only else find_bags(folder):
+            if path not in _CLOSED_BAGS:
+                _CLOSED_BAGS[path] = read_bag(path)
+            episodes.append(_CLOSED_BAGS[path])
+        for path in unfinished_bag_folders(folder):
+            try:
+                episodes.append(read_bag(path))
+            except BadBag:  # caught before its .mcap file was created (it holds nothing), or as it was closed
+                assert not path.exists() or not list(path.glob("*.mcap")), path
+    return sorted(episodes, key=lambda ep: int(ep.metadata.get("case_id", -1)))
+
+
+def _whole(ep) -> bool:
+    """The episode finished and every step report and state of it is in the bag."""
+    if ep.report is None or [s.step for s in ep.steps] != list(range(1, ep.report.steps + 1)):
+        return False
+    ep.record()  # raises if the step reports disagree with the episode report
+    return len(set(ep.stamps_ns)) == ep.report.steps + 1 and len(set(ep.humans_stamps_ns)) == ep.report.steps + 1
+
+
+def _first_state_ns(recorder_lines: list[str]) -> int | None:
+    """The stamp of the first /odom the recorder received, from its log (None before it has one): the episodes
+    that begin at or after it are the ones it can hold whole."""
+    for line in list(recorder_lines):
+        if "first message (/odom, t = " in line:
+            return round(float(line.split("t = ")[1].split(" s)")[0]) * 1e9)
+    return None
+
+
+def _whole_since(episodes: list, first_ns: int) -> list:
+    """The whole episodes among ``episodes`` that began at or after ``first_ns``."""
+    return [ep for ep in episodes if ep.report is not None and ep.report.start_ns >= first_ns and _whole(ep)]
+
+
+# (wait for this many more whole episodes on disk, then kill after this many seconds; "boundary": while a whole
+# finished episode's bag is still open, i.e. before the next episode has begun, where the recorder that wrote a
+# bag only once its episode was complete lost the finished episode)
+KILLS = [(2, 0.13), (1, "boundary"), (1, 0.0), (2, "boundary"), (1, 0.27)]
+BOUNDARY_GRACE_S = 15.0
+
+
+def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
+    """SIGKILL of the recorder process five times, each in a lockstep run of its own (simulator, ORCA planner and
+    recorder started afresh, the recorder in its own folder), at moments after an episode was whole on disk, two
+    of them while that episode's bag was still open (the planner frozen with SIGSTOP at the episode boundary,
+    the recorder killed only if the bag still was open). In every folder each episode that was whole on disk
+    before the kill is whole after it (the in-progress one, cut, reads back up to its last chunk); the episodes
+    the recorder saw are a contiguous run of cases; and bag-metrics counts every whole one (the open ones as
+    recovered) with the simulator's own reports. (A recorder restarted into a running simulation is another
+    case: its bags begin with the publishers' history.)"""
     from rclpy.node import Node
 
-    from sg_dqn_nav.ros.bags import PARTIAL_SUFFIX, bag_metrics
-
-    def partial_folders() -> list:
-        return [p for p in tmp_path.iterdir() if p.name.endswith(PARTIAL_SUFFIX)]
+    from sg_dqn_nav.ros.bags import bag_metrics
 
     with ros_context() as (context, domain):
         env = _env(domain)
-        recorder, _ = _start_recorder(tmp_path, env)
-        planner = _start_orca_planner(env)
-        probe = Node("write_kill_probe", context=context)
-        for name in (T.ODOM, T.HUMANS):  # the simulator also waits for this probe (3 subscribers)
+        probe = Node("kill_probe", context=context)
+        run: dict = {"planner": None, "finished": {}}
+        freeze = {"armed": False, "after": 0, "case": None}
+
+        def on_report(msg) -> None:
+            report = from_diagnostic_array(msg, EpisodeReport)
+            run["finished"][report.case_id] = report
+            if freeze["armed"] and report.case_id > freeze["after"]:
+                # hold the lockstep run at the next episode's first state: the finished episode's bag stays open
+                run["planner"].send_signal(signal.SIGSTOP)
+                freeze.update(armed=False, case=report.case_id)
+
+        probe.create_subscription(T.TOPICS[T.EPISODE].msg_type, T.EPISODE, on_report, T.REPORT_QOS)
+        for name in (T.ODOM, T.HUMANS):  # the simulator waits for the recorder, the planner and this probe
             probe.create_subscription(T.TOPICS[name].msg_type, name, lambda m: None, T.STATE_QOS)
-        sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
-                                "-p", "wait_for_subscribers:=3", "-p", "episodes:=200"],
-                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        killed_inside = False
-        try:
-            spin_until(executor_with(context, probe), lambda: any(
-                not p.parent.name.endswith(PARTIAL_SUFFIX) for p in tmp_path.glob("*/metadata.yaml")),
-                timeout_s=90, what="the first bag")
-            deadline = time.monotonic() + 90
-            while not killed_inside and time.monotonic() < deadline and sim.poll() is None:
-                if not partial_folders():
-                    time.sleep(0.0002)  # polling the folder, not waiting for an event to happen
-                    continue
-                recorder.send_signal(signal.SIGSTOP)
-                if partial_folders():  # frozen inside the write
-                    recorder.kill()
-                    killed_inside = True
-                else:  # the write had finished: let it go on to the next episode
-                    recorder.send_signal(signal.SIGCONT)
-            recorder.wait(timeout=15)
-        finally:
-            _interrupt_all(sim, planner, recorder)
-    assert killed_inside, "no bag write was caught under way"
-    bags = find_bags(tmp_path)
-    assert bags and len(partial_folders()) == 1
-    for bag in bags:  # everything written before the kill is whole
-        content = read_bag(bag)
-        assert content.report is not None and len(content.steps) == content.report.steps
-        with open(next(bag.glob("*.mcap")), "rb") as f:
-            assert sum(1 for _ in make_reader(f).iter_messages()) == sum(content.counts.values())
-    groups = bag_metrics(tmp_path)
-    assert groups[0][0]["bags"] == len(bags)
-    assert [message for _, message in groups[0][0]["skipped_bags"]] == [
-        f"{partial_folders()[0]}: unfinished bag (the recorder was killed while writing it)"]
+        executor = executor_with(context, probe)
+        # (a long grace: under load the recorder took more than the default 5 s to have a frozen episode whole)
+        grace = f"split_grace:={BOUNDARY_GRACE_S}"
+        kills = []  # (folder, first state's stamp, cases whole on disk before the kill, the run's reports)
+        for k, (more, delay) in enumerate(KILLS):
+            folder = tmp_path / f"kill{k}"
+            run["finished"] = {}
+            planner = run["planner"] = _start_orca_planner(env)
+            recorder, lines = _start_recorder(folder, env, grace)
+            sim = subprocess.Popen([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
+                                    "-p", "wait_for_subscribers:=3", "-p", "episodes:=1000"],
+                                   env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            try:
+                spin_until(executor, lambda got=lines: _first_state_ns(got) is not None, timeout_s=60,
+                           what=f"the first state at the recorder of {folder.name}")
+                first_ns = _first_state_ns(lines)
+                spin_until(executor, lambda f=folder, t=first_ns, n=more: len(_whole_since(
+                    _episodes_on_disk(f), t)) >= n, timeout_s=120, what=f"{more} whole episode(s) in {folder.name}")
+                if delay == "boundary":
+                    # The planner is frozen as the probe gets an episode report: the simulator waits for the
+                    # answer to the next episode's first state, and the recorder keeps the finished episode's bag
+                    # open (for a command after that state) until split_grace. Killed once it is whole on disk.
+                    for _ in range(10):
+                        freeze.update(armed=True, case=None, after=max(
+                            [ep.report.case_id for ep in _episodes_on_disk(folder) if ep.report], default=-1))
+                        spin_until(executor, lambda: freeze["case"] is not None, timeout_s=60, what="a report")
+                        try:
+                            spin_until(executor, lambda f=folder, c=freeze["case"], t=first_ns: c in {
+                                ep.report.case_id for ep in _whole_since(_episodes_on_disk(f, open_only=True), t)},
+                                timeout_s=BOUNDARY_GRACE_S - 2, what="the finished episode whole in its open bag")
+                            break
+                        except SpinTimeout:  # the recorder lagged past the grace: try the next episode
+                            planner.send_signal(signal.SIGCONT)
+                    else:
+                        pytest.fail("no finished episode caught whole in its open bag in 10 tries")
+                else:
+                    time.sleep(delay)
+                recorder.send_signal(signal.SIGSTOP)  # what is whole on disk at the kill
+                whole = {ep.report.case_id for ep in _whole_since(_episodes_on_disk(folder), first_ns)}
+                recorder.kill()
+                recorder.wait(timeout=15)
+                planner.send_signal(signal.SIGCONT)
+                assert sim.poll() is None, "the simulator ran out of episodes before the kill"
+                spin_until(executor, lambda w=whole: w <= set(run["finished"]), timeout_s=30,
+                           what="the simulator's reports of the episodes whole on disk, at the probe")
+            finally:
+                _interrupt_all(sim, planner, recorder)
+            kills.append((folder, first_ns, whole, dict(run["finished"])))
+    caught_open = 0
+    for folder, first_ns, whole_before, finished in kills:
+        episodes = _episodes_on_disk(folder)
+        whole = {ep.report.case_id: ep for ep in _whole_since(episodes, first_ns)}
+        assert whole_before and whole_before <= set(whole), (folder, sorted(whole_before), sorted(whole))
+        seen = sorted(int(ep.metadata["case_id"]) for ep in episodes)  # one bag per case, from the first
+        assert seen == list(range(seen[-1] + 1)), (folder, seen)
+        caught_open += sum(1 for ep in whole.values() if ep.cut)
+        groups = bag_metrics(folder)
+        assert len(groups) == 1, [(k["policy"], k["scenario"], k["phase"], k["bags"]) for k, _, _ in groups]
+        [(key, records, _)] = groups
+        counted = {r.case_id: r for r in records}
+        for case, ep in whole.items():
+            assert counted[case].rewards == [s.reward for s in ep.steps] and ep.report == finished[case]
+        assert {path for path, _ in key["recovered"]} >= {str(ep.path) for ep in whole.values() if ep.cut}
+    assert caught_open >= 2  # the two "boundary" kills at least
+    assert len(kills) == len(KILLS)
 
 
 def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
