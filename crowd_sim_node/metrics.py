@@ -10,6 +10,7 @@
 """
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from typing import Iterable
 
@@ -17,7 +18,7 @@ import numpy as np
 
 from .config import GAMMA
 from .env import Outcome
-from .social import mean_social_metrics
+from .social import SOCIAL_KEYS, mean_social_metrics
 
 
 @dataclass
@@ -87,6 +88,64 @@ def compute_metrics(episodes: list[EpisodeRecord], time_limit: float, time_step:
         **({"social": mean_social_metrics([e.social for e in episodes])}
            if all(e.social is not None for e in episodes) else {}),
     }
+
+
+class MetricsAccumulator:
+    """:func:`compute_metrics` over episodes added one at a time, in constant memory: running sums instead of the
+    records (a simulator that runs for days keeps no per-episode list). The same numbers as ``compute_metrics``
+    on the same records, up to float summation order."""
+
+    def __init__(self, time_limit: float, time_step: float, gamma: float = GAMMA, v_pref: float = 1.0) -> None:
+        self.time_limit, self.time_step = time_limit, time_step
+        self._step_discount = gamma ** (time_step * v_pref)
+        self.cases = 0
+        self._outcomes = {"success": 0, "collision": 0, "timeout": 0}
+        self._success_time = self._total_time = self._return = self._decision_ms = 0.0
+        self._discomfort = self._decisions = 0
+        self._social: dict[str, list[float]] | None = {}  # key -> [sum of finite values, their count]
+
+    def add(self, e: EpisodeRecord) -> None:
+        if e.outcome not in self._outcomes:
+            raise ValueError(f"episode outcome must be success, collision or timeout, got {e.outcome!r}")
+        self.cases += 1
+        self._outcomes[e.outcome] += 1
+        if e.outcome == "success":
+            self._success_time += e.time
+        self._total_time += self.time_limit if e.outcome == "timeout" else e.time
+        self._discomfort += e.discomfort_steps
+        self._return += discounted_return_per_step(e.rewards, self._step_discount)
+        self._decision_ms += float(np.sum(e.decision_ms))
+        self._decisions += len(e.decision_ms)
+        if e.social is None:
+            self._social = None  # as compute_metrics: social means only when every episode has them
+        elif self._social is not None:
+            for key, value in e.social.items():
+                acc = self._social.setdefault(key, [0.0, 0])
+                if math.isfinite(value):
+                    acc[0] += value
+                    acc[1] += 1
+
+    def metrics(self) -> dict:
+        """The dict :func:`compute_metrics` returns for the episodes added so far."""
+        if self.cases == 0:
+            raise ValueError("no episodes to compute metrics from")
+        k, wins = self.cases, self._outcomes["success"]
+        out = {
+            "success": wins / k, "collision": self._outcomes["collision"] / k, "timeout": self._outcomes["timeout"] / k,
+            "nav_time": self._success_time / wins if wins else float(self.time_limit),
+            "disc_rate": self._discomfort / (self._total_time / self.time_step),
+            "avg_return": self._return / k,
+            "run_time_ms": self._decision_ms / self._decisions if self._decisions else float("nan"),
+            "cases": k,
+        }
+        if self._social is not None:
+            out["social"] = {}
+            for key in SOCIAL_KEYS:
+                total, n = self._social.get(key, (0.0, 0))
+                out["social"][key] = total / n if n else math.nan
+                if key in ("min_ttc_s", "min_distance_m"):
+                    out["social"][f"{key}_episodes"] = n
+        return out
 
 
 TABLE_COLUMNS = [

@@ -1,6 +1,7 @@
 """The paper's metrics (reference_code.md §7) on hand-built episodes with hand-computed numbers."""
 import math
 
+import numpy as np
 import pytest
 
 from crowd_sim_node.metrics import (EpisodeRecord, compute_metrics, discounted_return_per_step,
@@ -81,3 +82,40 @@ def test_outcome_names_and_table_layout():
     row = [c.strip() for c in lines[3].strip("|").split("|")]
     assert row == ["orca", "0.500", "0.250", "0.250", "11.00", f"{7 / 228:.3f}", "4.797", "3.00"]
     assert len({len(line) for line in lines}) == 1  # aligned columns
+
+
+def test_the_running_accumulator_gives_compute_metrics_numbers():
+    """MetricsAccumulator (the simulator node's final table, constant memory) equals compute_metrics on the same
+    records: outcomes, times, returns, decision times and the social means with their infinite values left out."""
+    from crowd_sim_node.metrics import MetricsAccumulator
+    from crowd_sim_node.social import SOCIAL_KEYS
+
+    rng = np.random.default_rng(3)
+    records = []
+    for case in range(200):
+        outcome = ["success", "collision", "timeout"][rng.choice(3, p=[0.8, 0.1, 0.1])]
+        steps = int(rng.integers(5, 80))
+        social = {key: float(rng.uniform(0, 3)) for key in SOCIAL_KEYS}
+        if case % 7 == 0:
+            social["min_ttc_s"] = math.inf  # never on a collision course
+        records.append(EpisodeRecord(case, outcome, 0.25 * steps, list(rng.normal(0, 0.1, steps)),
+                                     int(rng.integers(0, 5)), decision_ms=list(rng.uniform(1, 3, steps)),
+                                     social=social))
+    acc = MetricsAccumulator(30.0, 0.25, v_pref=1.0)
+    for r in records:
+        acc.add(r)
+    got, want = acc.metrics(), compute_metrics(records, 30.0, 0.25, v_pref=1.0)
+    assert got.keys() == want.keys() and got["social"].keys() == want["social"].keys()
+    for key in want:
+        if key != "social":
+            assert got[key] == pytest.approx(want[key], rel=1e-12), key
+    for key, value in want["social"].items():
+        assert got["social"][key] == pytest.approx(value, rel=1e-12), key
+    assert got["social"]["min_ttc_s_episodes"] == 200 - 29
+    records[5].social = None  # one episode without states: no social means, as compute_metrics
+    acc = MetricsAccumulator(30.0, 0.25)
+    for r in records:
+        acc.add(r)
+    assert "social" not in acc.metrics() and "social" not in compute_metrics(records, 30.0, 0.25)
+    with pytest.raises(ValueError, match="outcome must be"):
+        acc.add(EpisodeRecord(0, "lost", 1.0, [0.0], 0))

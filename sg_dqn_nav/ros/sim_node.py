@@ -56,7 +56,7 @@ from msg_adapters.detections import detections_to_pose_array, world_to_sensor
 from msg_adapters import topics as T
 from crowd_sim_node.config import PHASES, SCENARIOS, sim_config_with
 from crowd_sim_node.env import CrowdSim, Observation, Outcome
-from crowd_sim_node.metrics import EpisodeRecord, compute_metrics, format_table
+from crowd_sim_node.metrics import EpisodeRecord, MetricsAccumulator, format_table
 from crowd_sim_node.detections import DetectorConfig, detect
 from crowd_sim_node.social import episode_social_metrics
 
@@ -165,6 +165,8 @@ def _sim_settings(value: str) -> list[str]:
     return [item for item in value.split(";") if item.strip()]
 
 
+RECENT_RECORDS = 1000
+"""Episode records the node keeps in ``records`` (for tests and callers in process); older ones are dropped."""
 LOCKSTEP_POLL_S = 0.01
 """Wall period of the lockstep watchdog (cmd_timeout checks and the wait for subscribers)."""
 STATE_RESEND_S = 0.1
@@ -185,6 +187,8 @@ class CrowdSimNode(Node):
         self.done = Future()
         """Completes with the exit code (0 after the last episode, 1 if the subscribers never came)."""
         self.records: list[EpisodeRecord] = []
+        """The latest episodes' records (at most 2 x ``RECENT_RECORDS``; every episode is in ``_metrics``)."""
+        self._metrics = MetricsAccumulator(self.cfg.time_limit, self.cfg.time_step, v_pref=self.cfg.robot_v_pref)
         """One record per finished episode, as ``sg-dqn-nav evaluate`` builds them (no decision times)."""
 
         self._pub = {name: self.create_publisher(T.TOPICS[name].msg_type, name, T.TOPICS[name].qos)
@@ -343,6 +347,9 @@ class CrowdSimNode(Node):
                                discomfort_steps=self._discomfort, min_separations=list(self._min_seps),
                                social=social)
         self.records.append(record)
+        self._metrics.add(record)
+        if len(self.records) > 2 * RECENT_RECORDS:  # (the final table comes from the running sums)
+            del self.records[:-RECENT_RECORDS]
         report = EpisodeReport(scenario=self.p.scenario, phase=self.p.phase, case_id=self.case_id,
                                episode=self._episode, outcome=name, time=time, steps=len(self._rewards),
                                discomfort_steps=self._discomfort, total_reward=float(sum(self._rewards)),
@@ -358,9 +365,8 @@ class CrowdSimNode(Node):
 
     def _finish(self) -> None:
         self._awaiting = False
-        metrics = compute_metrics(self.records, self.cfg.time_limit, self.cfg.time_step, v_pref=self.cfg.robot_v_pref)
-        table = format_table([("crowd_sim", metrics)])
-        self.get_logger().info(f"finished {len(self.records)} episode(s):\n{table}")
+        table = format_table([("crowd_sim", self._metrics.metrics())])
+        self.get_logger().info(f"finished {self._metrics.cases} episode(s):\n{table}")
         self.done.set_result(0)
 
     # ----------------------------------------------------------- publishing
