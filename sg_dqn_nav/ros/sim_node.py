@@ -165,7 +165,7 @@ def _sim_settings(value: str) -> list[str]:
     return [item for item in value.split(";") if item.strip()]
 
 
-RECENT_RECORDS = 1000
+RECENT_RECORDS = 100
 """Episode records the node keeps in ``records`` (for tests and callers in process); older ones are dropped."""
 LOCKSTEP_POLL_S = 0.01
 """Wall period of the lockstep watchdog (cmd_timeout checks and the wait for subscribers)."""
