@@ -614,7 +614,7 @@ def live_messages(tmp_path_factory):
 
 @pytest.mark.parametrize("order", ["reports_first", "steps_first", "states_first", "shuffled_0", "shuffled_1",
                                    "shuffled_2", "late_joiner_0", "late_joiner_1", "late_joiner_2",
-                                   "late_joiner_3"])
+                                   "late_joiner_3", "lossy_0", "lossy_1", "lossy_2"])
 @pytest.mark.parametrize("split_grace", [60.0, 1e-9])
 def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live_messages, tmp_path, order,
                                                                              split_grace):
@@ -639,6 +639,12 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
         drop = rng.randrange(first_steps + 1, first_steps + len(records[1].rewards))  # from inside episode 2
         kept[T.STEP] = kept[T.STEP][drop:]
         by_topic = kept
+    if order.startswith("lossy"):
+        # a recorder whose reader queue overflowed: every step report of episode 2 lost and most of the others,
+        # terminal ones included; the episode reports come last (the state topics kept)
+        ends = np.cumsum([len(r.rewards) for r in records])
+        by_topic[T.STEP] = [m for i, m in enumerate(by_topic[T.STEP])
+                            if not ends[1] <= i < ends[2] and rng.random() < 0.2]
     feed = []
     if order in ("reports_first", "steps_first", "states_first", "late_joiner_0"):
         first = {"reports_first": [T.EPISODE], "steps_first": [T.STEP], "states_first": [T.ODOM, T.HUMANS],
@@ -647,8 +653,9 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
             feed += by_topic[name]
         kept = {id(a) for msgs in by_topic.values() for a in msgs}
         feed += [args for args in taken if args[0] not in first and id(args) in kept]
-    else:  # runs of 1 to 60 messages of one topic at a time
-        queues = {name: list(msgs) for name, msgs in by_topic.items()}
+    else:  # runs of 1 to 60 messages of one topic at a time (lossy: the episode reports after them all)
+        last = by_topic[T.EPISODE] if order.startswith("lossy") else []
+        queues = {name: list(msgs) for name, msgs in by_topic.items() if not (last and name == T.EPISODE)}
         while queues:
             name = rng.choice(sorted(queues))
             n = rng.randint(1, 60)
@@ -656,6 +663,7 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
             del queues[name][:n]
             if not queues[name]:
                 del queues[name]
+        feed += last
     assert sorted(id(a) for a in feed) == sorted(id(a) for msgs in by_topic.values() for a in msgs)
     with ros_context() as (context, _):
         recorder = RecorderNode(context=context, parameter_overrides=params(
@@ -679,6 +687,8 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
             continue
         cases = {s.case_id for s in ep.steps} | ({ep.report.case_id} if ep.report else set())
         assert len(cases) <= 1, (bag.name, cases)
+        if ep.report is not None:  # no state of another episode in it
+            assert all(ep.report.start_ns <= t <= ep.report.end_ns for t in ep.stamps_ns), bag.name
         assert len({s.step for s in ep.steps}) == len(ep.steps)  # none twice
         for s in ep.steps:
             steps_by_case.setdefault(s.case_id, []).append(s.step)
@@ -687,6 +697,6 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
             assert ep.record().rewards == records[ep.report.case_id].rewards
     for case, steps in steps_by_case.items():
         assert sorted(steps) == sorted(set(steps)), case  # no step in two bags
-    if not order.startswith("late_joiner") and split_grace > 1:
+    if not order.startswith(("late_joiner", "lossy")) and split_grace > 1:
         assert sorted(steps_by_case) == [0, 1, 2, 3]
         assert [read_bag(b).record().rewards for b in sorted(bags)] == [r.rewards for r in records]

@@ -133,6 +133,9 @@ class _Episode:
     since_ns: int = 0
     """Steady-clock arrival of the episode report."""
     bag: BagWriter | None = None
+    end_inferred: bool = False
+    """``end_ns`` is the stamp before a later episode's start (its terminal step report never came): the episode
+    ended somewhere in ``(its last step, end_ns]``, and whole lost episodes may lie between, until its report says."""
 
     def holds(self, stamp_ns: int) -> bool:
         return stamp_ns > self.after_ns and (self.end_ns is None or stamp_ns <= self.end_ns)
@@ -142,6 +145,8 @@ class _Episode:
         """Messages stamped up to here are written as they come: all of them once the episode has ended, else
         those up to its step report before the latest (the states of the latest step may still be on their
         topics: writing them a batch later keeps a bag's chunks in time order)."""
+        if self.end_inferred:
+            return self.steps[-1][0] if self.steps else self.after_ns
         if self.end_ns is not None:
             return self.end_ns
         return self.steps[-2][0] if len(self.steps) >= 2 else self.after_ns
@@ -284,10 +289,19 @@ class RecorderNode(Node):
             holder.steps.append((stamp, names))
             holder.names = holder.names or names
             return
-        if last is not None and last.end_ns is None and step.step == 1 and last.steps:
-            last.end_ns = last.steps[-1][0]  # the previous episode's terminal step report never came
+        # Every step report says where its episode began: its stamp less the episode time it reports. A step of a
+        # later episode than the open one ends that one just before (its terminal step report never came: a
+        # reader queue that overflowed while the recorder was busy drops step reports, and a merged stretch
+        # would have its bag written with several episodes' messages before their reports came to split it).
+        start_ns = stamp - round(step.time * 1e9)
+        if last is not None and last.end_ns is None and last.steps and start_ns > last.steps[-1][0]:
+            last.end_ns, last.end_inferred = start_ns - 1, True
         if last is None or (last.end_ns is not None and stamp > last.end_ns):
-            last = _Episode(after_ns=last.end_ns if last is not None else self._closed_end_ns)
+            after = last.end_ns if last is not None else self._closed_end_ns
+            if last is not None and start_ns - 1 > after:  # whole episodes between, none of their steps here
+                self._episodes.append(_Episode(after_ns=after, end_ns=start_ns - 1))
+                after = start_ns - 1
+            last = _Episode(after_ns=after)
             self._episodes.append(last)
         elif not last.holds(stamp):
             return  # before every open episode and after the last closed one: nothing to learn from it
@@ -336,7 +350,7 @@ class RecorderNode(Node):
         written into it stay there."""
         later = _Episode(after_ns=at_ns, end_ns=episode.end_ns, steps=[s for s in episode.steps if s[0] > at_ns])
         episode.steps = [s for s in episode.steps if s[0] <= at_ns]
-        episode.end_ns = at_ns
+        episode.end_ns, episode.end_inferred = at_ns, False  # (an inferred end is an exact bound of what follows)
         if episode.bag is not None and not episode.steps and later.steps:
             later.bag, later.names, episode.bag = episode.bag, episode.names, None
         if episode.bag is None:
