@@ -37,6 +37,20 @@ def _nodes(context, out, episodes, recorder_params: dict | None = None, planner_
     return simulator, planner, recorder
 
 
+def _recorder_fed_by_hand(context, output_dir, split_grace: float):
+    """A recorder on sim time whose messages a test passes to ``_on_message`` itself, and a node that keeps a
+    command publisher up (the recorder waits for the commands of a topic that is still published)."""
+    recorder = RecorderNode(context=context, parameter_overrides=params(
+        output_dir=str(output_dir), use_sim_time=True, split_grace=split_grace))
+    planner = Node("a_planner", context=context)
+    planner.create_publisher(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, T.CMD_QOS)
+    deadline = time.monotonic() + 10
+    while recorder.count_publishers(f"/{T.CMD_VEL}") < 1:
+        assert time.monotonic() < deadline, "the recorder never saw the command publisher"
+        time.sleep(0.01)
+    return recorder, planner
+
+
 def _record(out, episodes, recorder_params: dict | None = None, planner_params: dict | None = None, **sim):
     """``episodes`` lockstep ORCA episodes recorded in-process into ``out``; returns (bags, simulator records)."""
     with ros_context() as (context, _):
@@ -400,14 +414,7 @@ def test_commands_are_filed_by_when_they_were_published_not_when_they_arrived(tm
     backlog = sorted(taken, key=lambda args: args[0] == T.CMD_VEL)  # stable: every command after the rest
     assert backlog != taken
     with ros_context() as (context, _):
-        recorder = RecorderNode(context=context, parameter_overrides=params(output_dir=str(tmp_path / "late"),
-                                                                           use_sim_time=True, split_grace=60.0))
-        planner = Node("a_planner", context=context)  # still publishing: the recorder waits for its commands
-        planner.create_publisher(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, T.CMD_QOS)
-        deadline = time.monotonic() + 10
-        while recorder.count_publishers(f"/{T.CMD_VEL}") < 1:
-            assert time.monotonic() < deadline, "the recorder never saw the command publisher"
-            time.sleep(0.01)
+        recorder, planner = _recorder_fed_by_hand(context, tmp_path / "late", 60.0)
         written_before_commands = None
         for args in backlog:
             if args[0] == T.CMD_VEL and written_before_commands is None:
@@ -666,14 +673,7 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
         feed += last
     assert sorted(id(a) for a in feed) == sorted(id(a) for msgs in by_topic.values() for a in msgs)
     with ros_context() as (context, _):
-        recorder = RecorderNode(context=context, parameter_overrides=params(
-            output_dir=str(tmp_path), use_sim_time=True, split_grace=split_grace))
-        planner = Node("a_planner", context=context)  # still publishing: the recorder waits for its commands
-        planner.create_publisher(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, T.CMD_QOS)
-        deadline = time.monotonic() + 10
-        while recorder.count_publishers(f"/{T.CMD_VEL}") < 1:
-            assert time.monotonic() < deadline, "the recorder never saw the command publisher"
-            time.sleep(0.01)
+        recorder, planner = _recorder_fed_by_hand(context, tmp_path, split_grace)
         for args in feed:
             recorder._on_message(*args)
         bags = recorder.close()
