@@ -15,7 +15,9 @@ written); with ``/clock`` not recorded (or none received yet) it is filed under 
 A stamped message identical to the previous one on its topic (a lockstep simulator's resend of an
 unanswered state) is dropped. An episode is the stretch of sim time after the previous episode's terminal
 state up to its own: the ``/crowd_sim/step`` reports (one topic, delivered in order) say where each ends (a
-terminal outcome) and where the next begins, and the ``/crowd_sim/episode`` report closes it.
+terminal outcome) and where the next begins (each step report's stamp less its episode time is its episode's
+start, so a dropped terminal step report does not merge two episodes), and the ``/crowd_sim/episode`` report
+closes it.
 
 **Written as they arrive.** Each episode's bag is opened at its first step report, and its messages are
 written into it as they come, each batch (up to the step report before the latest, so the states of the
@@ -25,7 +27,8 @@ complete (every step report received, ``/clock``, ``/odom``, ``/humans`` seen up
 (markers, throttled for display, are not awaited), the next episode begun, a command published after the
 next episode's first ``/clock`` received if ``/cmd_vel`` has a publisher, and the policy known if a planner
 publishes ``/planner/info``), or ``split_grace`` wall seconds after its report, or at shutdown. A message
-that arrives after its episode's bag was closed goes into the next bag (warned). Without
+that arrives after its episode's bag was closed goes into a ``late_messages`` bag (warned), never another
+episode's. Without
 ``/crowd_sim/step`` in ``topics`` an episode is held in memory until its episode report.
 
 **Bags.** ``<output_dir>/<scenario>_<phase>_case<id>/`` (``_1``, ``_2``... if taken), written with
