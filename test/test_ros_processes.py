@@ -324,7 +324,9 @@ def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
         episodes = _episodes_on_disk(folder)
         whole = {ep.report.case_id: ep for ep in _whole_since(episodes, first_ns)}
         assert whole_before and whole_before <= set(whole), (folder, sorted(whole_before), sorted(whole))
-        seen = sorted(int(ep.metadata["case_id"]) for ep in episodes)  # one bag per case, from the first
+        # (an episode in progress whose bag was killed before its first step report was flushed names no case)
+        assert all(ep.cut and ep.report is None and not ep.steps for ep in episodes if "case_id" not in ep.metadata)
+        seen = sorted(int(ep.metadata["case_id"]) for ep in episodes if "case_id" in ep.metadata)  # one bag a case
         assert seen == list(range(seen[-1] + 1)), (folder, seen)
         caught_open += sum(1 for ep in whole.values() if ep.cut)
         groups = bag_metrics(folder)
