@@ -18,7 +18,7 @@ import numpy as np
 
 from .config import GAMMA
 from .env import Outcome
-from .social import SOCIAL_KEYS, mean_social_metrics
+from .social import COUNTED_KEYS, SOCIAL_KEYS, mean_social_metrics
 
 
 @dataclass
@@ -143,7 +143,7 @@ class MetricsAccumulator:
             for key in SOCIAL_KEYS:
                 total, n = self._social.get(key, (0.0, 0))
                 out["social"][key] = total / n if n else math.nan
-                if key in ("min_ttc_s", "min_distance_m"):
+                if key in COUNTED_KEYS:
                     out["social"][f"{key}_episodes"] = n
         return out
 

@@ -26,6 +26,8 @@ import numpy as np
 PERSONAL_SPACES_M = (0.5, 1.2)
 SOCIAL_KEYS = ("min_distance_m", "personal_space_0.5_s", "personal_space_1.2_s", "min_ttc_s", "path_length_m",
                "path_ratio", "path_irregularity_rad", "mean_abs_acceleration", "mean_abs_jerk")
+COUNTED_KEYS = ("min_ttc_s", "min_distance_m")
+"""The metrics that can be infinite (no human in reach; no human): their means say over how many episodes."""
 
 
 def social_metrics(robot_xy: np.ndarray, robot_vel: np.ndarray, humans: np.ndarray, robot_radius: float,
@@ -101,7 +103,7 @@ def mean_social_metrics(per_episode: list[dict[str, float]]) -> dict[str, float]
         values = np.array([e[key] for e in per_episode], dtype=np.float64)
         finite = values[np.isfinite(values)]
         out[key] = float(finite.mean()) if finite.size else math.nan
-        if key in ("min_ttc_s", "min_distance_m"):
+        if key in COUNTED_KEYS:
             out[f"{key}_episodes"] = int(finite.size)
     return out
 

@@ -187,9 +187,9 @@ class CrowdSimNode(Node):
         self.done = Future()
         """Completes with the exit code (0 after the last episode, 1 if the subscribers never came)."""
         self.records: list[EpisodeRecord] = []
-        """The latest episodes' records (at most 2 x ``RECENT_RECORDS``; every episode is in ``_metrics``)."""
+        """The latest finished episodes' records, as ``sg-dqn-nav evaluate`` builds them (no decision times): at
+        most 2 x ``RECENT_RECORDS``; every episode is in ``_metrics``, which the final table comes from."""
         self._metrics = MetricsAccumulator(self.cfg.time_limit, self.cfg.time_step, v_pref=self.cfg.robot_v_pref)
-        """One record per finished episode, as ``sg-dqn-nav evaluate`` builds them (no decision times)."""
 
         self._pub = {name: self.create_publisher(T.TOPICS[name].msg_type, name, T.TOPICS[name].qos)
                      for name in (T.CLOCK, T.ODOM, T.HUMANS, T.GOAL, T.STEP, T.EPISODE)}
