@@ -289,6 +289,7 @@ def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
                 first_ns = _first_state_ns(lines)
                 spin_until(executor, lambda f=folder, t=first_ns, n=more: len(_whole_since(
                     _episodes_on_disk(f), t)) >= n, timeout_s=120, what=f"{more} whole episode(s) in {folder.name}")
+                caught = None  # the finished episode whose bag is open at a "boundary" kill
                 if delay == "boundary":
                     # The planner is frozen as the probe gets an episode report: the simulator waits for the
                     # answer to the next episode's first state, and the recorder keeps the finished episode's bag
@@ -297,13 +298,20 @@ def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
                         freeze.update(armed=True, case=None, after=max(
                             [ep.report.case_id for ep in _episodes_on_disk(folder) if ep.report], default=-1))
                         spin_until(executor, lambda: freeze["case"] is not None, timeout_s=60, what="a report")
+                        open_whole = lambda f=folder, c=freeze["case"], t=first_ns: c in {  # noqa: E731
+                            ep.report.case_id for ep in _whole_since(_episodes_on_disk(f, open_only=True), t)}
                         try:
-                            spin_until(executor, lambda f=folder, c=freeze["case"], t=first_ns: c in {
-                                ep.report.case_id for ep in _whole_since(_episodes_on_disk(f, open_only=True), t)},
-                                timeout_s=BOUNDARY_GRACE_S - 2, what="the finished episode whole in its open bag")
-                            break
+                            spin_until(executor, open_whole, timeout_s=BOUNDARY_GRACE_S - 2,
+                                       what="the finished episode whole in its open bag")
                         except SpinTimeout:  # the recorder lagged past the grace: try the next episode
                             planner.send_signal(signal.SIGCONT)
+                            continue
+                        recorder.send_signal(signal.SIGSTOP)
+                        if open_whole():  # still open with the recorder frozen (CI once saw it closed just then)
+                            caught = freeze["case"]
+                            break
+                        recorder.send_signal(signal.SIGCONT)
+                        planner.send_signal(signal.SIGCONT)
                     else:
                         pytest.fail("no finished episode caught whole in its open bag in 10 tries")
                 else:
@@ -318,9 +326,8 @@ def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
                            what="the simulator's reports of the episodes whole on disk, at the probe")
             finally:
                 _interrupt_all(sim, planner, recorder)
-            kills.append((folder, first_ns, whole, dict(run["finished"])))
-    caught_open = 0
-    for folder, first_ns, whole_before, finished in kills:
+            kills.append((folder, first_ns, whole, dict(run["finished"]), caught))
+    for folder, first_ns, whole_before, finished, caught in kills:
         episodes = _episodes_on_disk(folder)
         whole = {ep.report.case_id: ep for ep in _whole_since(episodes, first_ns)}
         assert whole_before and whole_before <= set(whole), (folder, sorted(whole_before), sorted(whole))
@@ -328,7 +335,7 @@ def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
         assert all(ep.cut and ep.report is None and not ep.steps for ep in episodes if "case_id" not in ep.metadata)
         seen = sorted(int(ep.metadata["case_id"]) for ep in episodes if "case_id" in ep.metadata)  # one bag a case
         assert seen == list(range(seen[-1] + 1)), (folder, seen)
-        caught_open += sum(1 for ep in whole.values() if ep.cut)
+        assert caught is None or whole[caught].cut, (folder, caught)  # the kill left it open, and it is whole
         groups = bag_metrics(folder)
         assert len(groups) == 1, [(k["policy"], k["scenario"], k["phase"], k["bags"]) for k, _, _ in groups]
         [(key, records, _)] = groups
@@ -336,16 +343,16 @@ def test_a_recorder_killed_at_any_moment_loses_no_finished_episode(tmp_path):
         for case, ep in whole.items():
             assert counted[case].rewards == [s.reward for s in ep.steps] and ep.report == finished[case]
         assert {path for path, _ in key["recovered"]} >= {str(ep.path) for ep in whole.values() if ep.cut}
-    assert caught_open >= 2  # the two "boundary" kills at least
+    assert sum(caught is not None for *_, caught in kills) == sum(delay == "boundary" for _, delay in KILLS)
     assert len(kills) == len(KILLS)
 
 
 def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
-    """The recorder is frozen (SIGSTOP) through a whole lockstep run and let go only after the simulator has
-    finished: the simulator, still waiting for its readers' acknowledgements, resends what the frozen reader
-    missed, and every bag is complete, every state and command in it. (CI, with two trainings on the cores,
-    once lost the last 7 states and the report of a demo's last episode: the recorder lagged and the simulator
-    had exited 0.5 s after it. Then CI lost two episodes' reports and most states of this test: the
+    """The recorder is frozen (SIGSTOP) from its first command through a lockstep run and let go only after the
+    simulator has finished: the simulator, still waiting for its readers' acknowledgements, resends what the
+    frozen reader missed, and every bag is complete, every state and command in it. (CI, with two trainings on
+    the cores, once lost the last 7 states and the report of a demo's last episode: the recorder lagged and the
+    simulator had exited 0.5 s after it. Then CI lost two episodes' reports and most states of this test: the
     publishers held 50 states (now RECORD_DEPTH) and the recorder's drain stopped at its timer.)"""
     with ros_context() as (_, domain):
         env = _env(domain)
@@ -355,11 +362,14 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
                                             "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"], env)
         try:
             deadline = time.monotonic() + 60
-            # (It may match the planner only later, under load: the commands are transient-local.)
-            while not any("first message (/odom," in line for line in recorder_lines):
+            # Frozen once it has the first state and the first command: a recorder that has not yet matched the
+            # planner when it closes a bag sees no /cmd_vel publisher and does not wait for commands (under load
+            # CI froze it before that match: the commands, transient-local, came later, into late_messages).
+            while not all(any(f"first message ({topic}," in line for line in recorder_lines)
+                          for topic in ("/odom", "/cmd_vel")):
                 assert time.monotonic() < deadline and sim.poll() is None, "".join(sim_lines + recorder_lines)
                 time.sleep(0.01)
-            recorder.send_signal(signal.SIGSTOP)  # from the first state on, it takes nothing
+            recorder.send_signal(signal.SIGSTOP)  # from the first step on, it takes nothing
             while not any("finished 3 episode(s)" in line for line in sim_lines):
                 assert time.monotonic() < deadline + 60 and sim.poll() is None, "".join(sim_lines)
                 time.sleep(0.05)
@@ -378,4 +388,4 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
         assert content.report is not None and len(content.steps) == content.report.steps
         states = content.report.steps + 1  # the start and one per step
         assert content.counts["/odom"] == content.counts["/humans"] == content.counts["/clock"] == states, bag
-        assert content.counts["/cmd_vel"] >= content.report.steps, bag
+        assert content.counts.get("/cmd_vel", 0) >= content.report.steps, (bag, content.counts)

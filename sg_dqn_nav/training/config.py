@@ -10,6 +10,7 @@ import math
 from dataclasses import dataclass
 
 from crowd_sim_node.config import GAMMA, SimConfig
+from crowd_sim_node.frames import N_ACTIONS
 
 from ..common.registry import LEARNED_POLICIES, method
 from ..common.settings import PlannerConfig, Q_NETWORK_FORMS, check_choices, check_input_frame, upgrade_settings
@@ -17,6 +18,11 @@ from ..common.settings import PlannerConfig, Q_NETWORK_FORMS, check_choices, che
 #: ``TrainConfig.replay_sampling``: 'uniform' (every minibatch drawn with replacement) or 'shuffled' (the reference's
 #: DataLoader: each episode's minibatches are consecutive slices of a fresh permutation of the memory).
 REPLAY_SAMPLINGS = ("uniform", "shuffled")
+#: ``TrainConfig.counterfactual_choice``: which K actions give counterfactual transitions of a stored state.
+COUNTERFACTUAL_CHOICES = ("top_q", "random")
+#: ``TrainConfig.counterfactual_update``: 'extra' (a second optimizer step on the counterfactual minibatch, as
+#: SG-D3QN) or 'joint' (its TD loss added to the real minibatch's, one step).
+COUNTERFACTUAL_UPDATES = ("extra", "joint")
 
 
 @dataclass
@@ -92,12 +98,28 @@ class TrainConfig:
     """The robot trained for (``SimConfig.robot_kinematics``): 'holonomic' (the paper's) or 'unicycle'."""
     rotation_constraint: float = math.pi
     """Its largest turn a step, rad (``SimConfig.rotation_constraint``; unicycle only)."""
+    counterfactual_actions: int = 0
+    """K: per stored transition of a minibatch, K other actions give exact transitions (the robot moved by its
+    kinematics, the humans from the stored next state, reward and done from the simulator's reward function:
+    ``sg_dqn_nav.common.counterfactual``); 0 = the paper's loop; the action count (81) = every action. Q methods."""
+    counterfactual_choice: str = "top_q"
+    """One of :data:`COUNTERFACTUAL_CHOICES`: the K best by the current Q (SG-D3QN) or K drawn at random."""
+    counterfactual_update: str = "extra"
+    """One of :data:`COUNTERFACTUAL_UPDATES`."""
 
     def __post_init__(self) -> None:
         if self.policy not in LEARNED_POLICIES:
             raise ValueError(f"policy must be one of {LEARNED_POLICIES}, got {self.policy!r}")
         check_input_frame(self.policy, self.input_frame)
-        check_choices(self, {**Q_NETWORK_FORMS, "replay_sampling": REPLAY_SAMPLINGS})
+        check_choices(self, {**Q_NETWORK_FORMS, "replay_sampling": REPLAY_SAMPLINGS,
+                             "counterfactual_choice": COUNTERFACTUAL_CHOICES,
+                             "counterfactual_update": COUNTERFACTUAL_UPDATES})
+        if not 0 <= self.counterfactual_actions <= N_ACTIONS:
+            raise ValueError(f"counterfactual_actions must be 0 (off) to {N_ACTIONS} (every action), got "
+                             f"{self.counterfactual_actions}")
+        if self.counterfactual_actions and method(self.policy).learns != "Q":
+            raise ValueError(f"counterfactual_actions applies to the Q methods (sg_dqn, dueling_dqn), not "
+                             f"{self.policy}")
         changed = [name for name, choices in Q_NETWORK_FORMS.items() if getattr(self, name) != choices[0]]
         if changed and method(self.policy).learns != "Q":
             raise ValueError(f"{', '.join(changed)} shape the Q networks (sg_dqn, dueling_dqn), not {self.policy}")
@@ -119,7 +141,8 @@ class TrainConfig:
 #: Settings added after runs had saved their configs, each with the value that reproduces those runs: a saved
 #: config without the key was trained with that value (a resume or an archived sweep seed reads it so).
 ADDED_SETTINGS = {"input_frame": "goal", **{name: choices[0] for name, choices in Q_NETWORK_FORMS.items()},
-                  "replay_sampling": "uniform", "robot_kinematics": "holonomic", "rotation_constraint": math.pi}
+                  "replay_sampling": "uniform", "robot_kinematics": "holonomic", "rotation_constraint": math.pi,
+                  "counterfactual_actions": 0, "counterfactual_choice": "top_q", "counterfactual_update": "extra"}
 
 def with_added_settings(saved: dict) -> dict:
     """A saved TrainConfig dict under today's names (:data:`RENAMED_SETTINGS`), completed with

@@ -9,11 +9,14 @@ policy's greedy choice.
 """
 from __future__ import annotations
 
+import math
+
 import torch
 
 from crowd_sim_node.config import SimConfig
 from crowd_sim_node.frames import N_ACTIONS, sim_action_table
 
+from ...common.counterfactual import choose_actions, counterfactual_batch
 from ...common.layers import stack_seeds, unstack_seed
 from ...common.learner import SeedStackLearner, model_loss
 from ...common.optim import SeedAdam, SeedsFlattened
@@ -25,10 +28,13 @@ from .policy import save_checkpoint
 
 def td_loss(q_net: torch.nn.Module, batch: dict[str, torch.Tensor], step_discount: float,
             double_dqn: bool) -> torch.Tensor:
-    """Per-seed mean (y - Q(s, a))^2, (S,), with y = :func:`td_target`. Every tensor of ``batch`` leads with
-    (S, B)."""
+    """Per-seed mean (y - Q(s, a))^2, (S,), with y = :func:`td_target`, weighted by ``batch["weight"]`` (S, B) if
+    it has one (counterfactual minibatches). Every tensor of ``batch`` leads with (S, B)."""
     q_sa = q_net(batch["robot"], batch["humans"], batch["mask"]).gather(-1, batch["action"][..., None]).squeeze(-1)
-    return ((td_target(q_net, batch, step_discount, double_dqn) - q_sa) ** 2).mean(dim=-1)
+    err = (td_target(q_net, batch, step_discount, double_dqn) - q_sa) ** 2
+    if "weight" not in batch:
+        return err.mean(dim=-1)
+    return (err * batch["weight"]).sum(dim=-1) / batch["weight"].sum(dim=-1).clamp(min=1.0)
 
 
 @torch.no_grad()
@@ -43,6 +49,10 @@ def td_target(q_net: torch.nn.Module, batch: dict[str, torch.Tensor], step_disco
     else:
         next_value = next_target.max(-1).values
     return batch["reward"] + step_discount * (1.0 - batch["done"]) * next_value
+
+
+COUNTERFACTUAL_STREAM = 1_000_003
+"""Added to a seed for its counterfactual-action generator ('random' choice)."""
 
 
 class QLearner(SeedStackLearner):
@@ -80,6 +90,8 @@ class QLearner(SeedStackLearner):
         trained = [self.q_net] + ([self.env_model] if self.uses_env_model else [])
         self.optimizer = SeedAdam(trained, S, train_cfg.learning_rate)
         self.planning_actions = torch.as_tensor(sim_action_table(sim_cfg), dtype=torch.float32)
+        # (their own streams: drawing counterfactual actions leaves the replay sampling as it is)
+        self.counterfactual_rngs = [torch.Generator().manual_seed(COUNTERFACTUAL_STREAM + seed) for seed in seeds]
         self.planner = RolloutPlanner(
             SeedsFlattened(self.q_net, S),
             SeedsFlattened(self.env_model, S) if planning_depth > 0 else None,
@@ -99,6 +111,46 @@ class QLearner(SeedStackLearner):
         actions = self.planner.plan(robot.reshape(S * X, -1), humans.reshape(S * X, *humans.shape[2:]), mask)
         self.eval_mode(False)
         return actions.reshape(S, X)
+
+    def update(self, batch: dict[str, torch.Tensor], active: torch.Tensor) -> torch.Tensor:
+        """The paper's minibatch step, and with ``counterfactual_actions`` K > 0 the TD step on the minibatch's
+        counterfactual transitions (K actions per state, chosen before the step): a second optimizer step
+        ('extra', as SG-D3QN) or its loss added to this one's ('joint'). Returns the real minibatch's losses."""
+        if not self.cfg.counterfactual_actions:
+            return super().update(batch, active)
+        counterfactual = self.counterfactual_batch(batch)
+        if self.cfg.counterfactual_update == "extra":
+            losses = super().update(batch, active)
+            self.optimizer.minimize(self.counterfactual_loss(counterfactual), active)
+            return losses
+        td, model = self.losses(batch)
+        self.optimizer.minimize(td + self.counterfactual_loss(counterfactual) + (0.0 if model is None else model),
+                                active)
+        return torch.stack([td.detach(), torch.full_like(td, math.nan) if model is None else model.detach()], dim=1)
+
+    @torch.no_grad()
+    def counterfactual_batch(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The exact transitions of K actions from each state of ``batch`` (``sg_dqn_nav.common.counterfactual``),
+        (S, B * K), with the target network's values at their successors."""
+        cfg = self.cfg
+        q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
+        actions = choose_actions(q, cfg.counterfactual_actions, cfg.counterfactual_choice, self.counterfactual_rngs)
+        cf = counterfactual_batch(batch, actions, self.planning_actions, self.sim_cfg.reward, self.sim_cfg.time_step,
+                                  self.input_frame, self.kinematics, cfg.terminal_transitions)
+        cf["next_target_q"] = self.target_values(cf["next_robot"], cf["next_humans"], cf["next_mask"])
+        return cf
+
+    def counterfactual_loss(self, counterfactual: dict[str, torch.Tensor]) -> torch.Tensor:
+        """Per-seed TD loss (S,) of a :meth:`counterfactual_batch` (its dropped terminal transitions weigh 0)."""
+        return td_loss(self.q_net, counterfactual, self.step_discount, self.cfg.double_dqn)
+
+    def seed_state(self, s: int) -> dict:
+        return {**super().seed_state(s), "counterfactual_rng": self.counterfactual_rngs[s].get_state()}
+
+    def load_seed_state(self, s: int, state: dict) -> None:
+        super().load_seed_state(s, state)
+        if "counterfactual_rng" in state:  # (states saved before the option have none: they never drew)
+            self.counterfactual_rngs[s].set_state(state["counterfactual_rng"])
 
     def losses(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor | None]:
         if self.target_width == 0:
