@@ -357,6 +357,44 @@ def test_seed_adam_skips_inactive_seeds_and_counts_steps_per_seed():
             assert torch.allclose(alone(*x), stack(*(v[None].expand(3, *v.shape) for v in x))[2], atol=1e-5)
 
 
+@pytest.mark.filterwarnings("ignore:grad and param do not obey the gradient layout contract")
+def test_seed_adam_parts_step_alone_and_their_states_round_trip():
+    """Two parts (Q, environment model): stepping both is the one-part update bit for bit, a step of part 0 leaves
+    part 1 untouched (not moved by its momentum, no step counted), and the training state keeps the one-part form
+    until the parts' step counts differ, then one entry per part, which loads back exactly."""
+    torch.manual_seed(6)
+    r, h, m = torch.randn(2, 4, 9), torch.randn(2, 4, 2, 5), torch.ones(2, 4, 2, dtype=torch.bool)
+
+    def build(parts):
+        torch.manual_seed(7)
+        q, env = stack_seeds([DuelingQNetwork() for _ in range(2)]), stack_seeds([EnvironmentModel() for _ in range(2)])
+        return q, env, SeedAdam([q, env], 2, lr=1e-3, parts=parts)
+
+    def loss(q, env):
+        return q(r, h, m).pow(2).mean(dim=(1, 2)) + env(r, h, m).pow(2).mean(dim=(1, 2, 3))
+
+    active = torch.ones(2, dtype=torch.bool)
+    (q1, env1, one), (q2, env2, two) = build(None), build([1, 1])
+    for _ in range(3):
+        one.minimize(loss(q1, env1), active)
+        two.minimize(loss(q2, env2), active)
+    assert torch.equal(one.flat, two.flat)
+    assert set(two.seed_state(0)) == {"exp_avg", "exp_avg_sq", "steps"}
+    assert torch.equal(two.seed_state(1)["exp_avg"], one.seed_state(1)["exp_avg"])
+    env_before = [p.detach().clone() for p in env2.parameters()]
+    two.minimize(q2(r, h, m).pow(2).mean(dim=(1, 2)), active, parts=[0])
+    assert all(torch.equal(p, p0) for p, p0 in zip(env2.parameters(), env_before))
+    state = two.seed_state(0)
+    assert [part["steps"] for part in state["parts"]] == [4.0, 3.0]
+    _, _, three = build([1, 1])
+    three.load_seed_state(0, state)
+    three.load_seed_state(1, one.seed_state(1))  # the one-part form, cut into the parts
+    assert [p["steps"] for p in three.seed_state(0)["parts"]] == [4.0, 3.0]
+    assert torch.equal(three.seed_state(1)["exp_avg_sq"], one.seed_state(1)["exp_avg_sq"])
+    with pytest.raises(ValueError, match="parts"):
+        SeedAdam([q1, env1], 2, lr=1e-3, parts=[2, 1])
+
+
 def test_folded_attention_equals_the_layers_applied_in_turn():
     torch.manual_seed(4)
     layer = EnvironmentModel().encoder.layers[0]

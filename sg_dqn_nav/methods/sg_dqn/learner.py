@@ -88,7 +88,8 @@ class QLearner(SeedStackLearner):
         if not self.uses_env_model:
             self.env_model.requires_grad_(False)
         trained = [self.q_net] + ([self.env_model] if self.uses_env_model else [])
-        self.optimizer = SeedAdam(trained, S, train_cfg.learning_rate)
+        # (Q its own part: the counterfactual 'extra' step moves Q alone)
+        self.optimizer = SeedAdam(trained, S, train_cfg.learning_rate, parts=[1] * len(trained))
         self.planning_actions = torch.as_tensor(sim_action_table(sim_cfg), dtype=torch.float32)
         # (their own streams: drawing counterfactual actions leaves the replay sampling as it is)
         self.counterfactual_rngs = [torch.Generator().manual_seed(COUNTERFACTUAL_STREAM + seed) for seed in seeds]
@@ -121,7 +122,7 @@ class QLearner(SeedStackLearner):
         counterfactual = self.counterfactual_batch(batch)
         if self.cfg.counterfactual_update == "extra":
             losses = super().update(batch, active)
-            self.optimizer.minimize(self.counterfactual_loss(counterfactual), active)
+            self.optimizer.minimize(self.counterfactual_loss(counterfactual), active, parts=[0])  # Q only
             return losses
         td, model = self.losses(batch)
         self.optimizer.minimize(td + self.counterfactual_loss(counterfactual) + (0.0 if model is None else model),
