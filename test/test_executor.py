@@ -136,6 +136,22 @@ def test_spin_until_future_complete_returns_on_the_future_and_on_its_timeout(con
     assert not never.done()
 
 
+def test_a_future_awaited_through_many_callbacks_gets_one_wake_up_callback(context):
+    """rclpy 7.1.6's spin_once_until_future_complete adds a done callback to the future at every call: crowd_sim,
+    spun until its ``done`` future, grew about 16 kB an episode (benchmarks/bench_memory.py)."""
+    a = Node("a", context=context)
+    done, ticks = Future(), []
+    a.create_timer(0.001, lambda: ticks.append(1) if len(ticks) < 200 else done.done() or done.set_result("ok"))
+    executor = _lean(context, a)
+    executor.spin_until_future_complete(done, timeout_sec=20)
+    assert done.result() == "ok" and len(ticks) == 200
+    pending = Future()
+    for _ in range(300):
+        executor.spin_once_until_future_complete(pending, timeout_sec=0.0)
+    # (the callbacks a future will call: private in rclpy, read here because the leak is their number)
+    assert len(pending._callbacks) == 1
+
+
 def test_coroutine_callbacks_and_qos_events_go_through_rclpy(context):
     a, b = Node("a", context=context), Node("b", context=context)
     got, events = [], []

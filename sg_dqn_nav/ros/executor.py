@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import inspect
 import time
+import weakref
 from collections import deque
 from typing import Callable
 
@@ -54,6 +55,7 @@ class LeanExecutor(SingleThreadedExecutor):
         self._native = True                    # False: some entity needs rclpy's path
         self._wait_set = None
         self._ready: deque = deque()           # (kind, entity) ready after the last wait, not yet run
+        self._wakes_me: weakref.WeakSet = weakref.WeakSet()  # futures that already wake this executor when done
         self.fallback_spins = 0
         """Spins handed to rclpy's own implementation (see the module docstring)."""
 
@@ -85,6 +87,15 @@ class LeanExecutor(SingleThreadedExecutor):
         self._ready.clear()
 
     # ------------------------------------------------------------------ spin
+    def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
+        """:meth:`spin_once` until ``future`` is done. rclpy 7.1.6 adds a wake-up callback to the future on every
+        call: a future awaited through a whole run (crowd_sim's ``done``, by ``spin_until_future_complete``)
+        collected one per callback run, about 16 kB an episode of the simulator's memory. Once per future here."""
+        if future not in self._wakes_me:
+            future.add_done_callback(lambda _: self.wake())
+            self._wakes_me.add(future)
+        self._spin_once_impl(timeout_sec, future.done)
+
     def _spin_once_impl(self, timeout_sec=None, wait_condition: Callable[[], bool] = lambda: False) -> None:
         if self._ready:
             self._run(*self._ready.popleft())
