@@ -10,7 +10,7 @@ from pathlib import Path
 from crowd_sim_node.config import SCENARIOS
 
 from .common.registry import LEARNED_POLICIES, POLICY_NAMES, TABLE_POLICIES
-from .paper import PAPER_ROWS, PAPER_SEEDS
+from .paper import PAPER_ROWS, PAPER_SEEDS, SG_D3QN_UNICYCLE_LOG
 from .schema import add_flags
 from .common.settings import PlannerConfig
 from .training.config import TrainConfig
@@ -170,11 +170,12 @@ def _cmd_table(args: argparse.Namespace) -> int:
         missing = []
         for n in learned:
             try:
-                shipped_model(args.scenario, n)
+                shipped_model(args.scenario, n, cfg.robot_kinematics)
             except FileNotFoundError:
                 missing.append(n)
         if missing:
-            print(f"not in this table (no shipped {args.scenario} model): {', '.join(missing)}")
+            robot = "" if cfg.robot_kinematics == "holonomic" else f" {cfg.robot_kinematics}"
+            print(f"not in this table (no shipped {args.scenario}{robot} model): {', '.join(missing)}")
         names = [n for n in names if n not in missing]
     rows = []
     for name in names:
@@ -187,12 +188,20 @@ def _cmd_table(args: argparse.Namespace) -> int:
             out.parent.mkdir(parents=True, exist_ok=True)
             out.write_text(json.dumps(dict(metrics, policy=name, scenario=args.scenario, phase="test",
                                            first_case=args.first_case, episodes=[r.to_dict() for r in records])))
-    print(f"{args.scenario} scenario, test cases {args.first_case}..{args.first_case + args.cases - 1} (ours)")
-    print(format_table(rows))
-    paper = [(f"{n} (paper)", dict(PAPER_ROWS[args.scenario][n], timeout=float("nan")))
-             for n, _ in rows if n in PAPER_ROWS[args.scenario]]
+    unicycle = cfg.robot_kinematics == "unicycle"
+    robot = f", unicycle robot (rotation within +-{cfg.rotation_constraint:.3f} rad a step)" if unicycle else ""
+    print(f"{args.scenario} scenario{robot}, test cases {args.first_case}..{args.first_case + args.cases - 1} (ours)")
+    print(format_table([(f"{n} unicycle" if unicycle else n, m) for n, m in rows]))
+    # the paper's robot is holonomic: a unicycle table is compared with SG-D3QN's unicycle log instead
+    published, label = ((SG_D3QN_UNICYCLE_LOG, "SG-D3QN's unicycle log (+-pi)") if unicycle
+                        else (PAPER_ROWS, "the paper's rows"))
+    nan = float("nan")
+    paper = [(f"{n} ({'SG-D3QN log' if unicycle else 'paper'})",
+              {"timeout": nan, "disc_rate": nan, "avg_return": nan, "run_time_ms": nan,
+               **published.get(args.scenario, {})[n]})
+             for n, _ in rows if n in published.get(args.scenario, {})]
     if paper:
-        print("the paper's rows:")
+        print(f"{label}:")
         print(format_table(paper))
     return 0
 

@@ -33,3 +33,8 @@ PAPER_ROWS = {
                        run_time_ms=14.12),
     },
 }
+
+#: The authors' follow-up (SG-D3QN, nubot-nudt/SG-D3QN ``crowd_nav/tsrl5humannoh.out``, test of 2021-11-09): its
+#: unicycle robot (rotation within +-pi, 81 actions), simple scenario, 1000 test cases, planning depth 1; its log
+#: gives success, collision and navigation time only (its reward and return are on another scale).
+SG_D3QN_UNICYCLE_LOG = {"simple": {"sg_dqn": dict(success=0.999, collision=0.001, nav_time=9.933)}}

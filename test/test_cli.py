@@ -178,3 +178,20 @@ def test_a_reader_that_goes_away_ends_the_command_quietly(two_runs):
     stderr = proc.stderr.read()
     assert proc.wait(timeout=120) == 1
     assert "Traceback" not in stderr and "BrokenPipeError" not in stderr, stderr
+
+
+def test_a_unicycle_table_labels_its_rows_and_compares_with_sg_d3qns_log(tmp_path: Path):
+    from sg_dqn_nav.training.config import TrainConfig
+    from sg_dqn_nav.training.train import train
+
+    model = train(TrainConfig(robot_kinematics="unicycle", episodes=2, val_interval=2, val_cases=2, batch_size=8,
+                              updates_per_episode=2, parallel_envs=2), tmp_path / "uni", progress=False)
+    out = _cli("table", "--sim", "robot_kinematics=unicycle", "--policies", "sg_dqn", "--model", str(model),
+               "--cases", "2", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert "unicycle robot (rotation within +-3.142 rad a step)" in out.stdout
+    assert "| sg_dqn unicycle " in out.stdout and "SG-D3QN's unicycle log" in out.stdout
+    assert "| sg_dqn (SG-D3QN log) | 0.999" in out.stdout and "(paper)" not in out.stdout
+    # the holonomic table of the same model is refused: the model was trained for the other robot
+    refused = _cli("table", "--policies", "sg_dqn", "--model", str(model), "--cases", "2", "--no-progress")
+    assert refused.returncode != 0 and "unicycle" in refused.stderr and "Traceback" not in refused.stderr

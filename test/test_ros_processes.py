@@ -15,6 +15,7 @@ pytest.importorskip("rclpy")
 
 from msg_adapters import EpisodeReport, StepReport, from_diagnostic_array  # noqa: E402
 from msg_adapters import topics as T  # noqa: E402
+from sg_dqn_nav.common.checkpoint import shipped_model  # noqa: E402
 from sg_dqn_nav.ros.bags import custom_metadata, find_bags, read_bag  # noqa: E402
 from sg_dqn_nav.ros.executables import NODE_EXECUTABLES, find_executable, package_prefix  # noqa: E402
 from sg_dqn_nav.ros.testing import SpinTimeout, executor_with, ros_context, spin_until  # noqa: E402
@@ -84,6 +85,38 @@ def test_demo_runs_episodes_in_three_processes(tmp_path):
     assert (tmp_path / "simple_test_case0000.gif").stat().st_size > 10_000  # the first episode, animated
     for name in ("crowd_sim", "planner", "recorder"):
         assert "Traceback" not in (tmp_path / "logs" / f"{name}.log").read_text()
+
+
+def test_the_robot_demo_drives_a_unicycle_from_detections_with_stamped_commands(tmp_path):
+    """``sg-dqn-nav-demo --robot`` with a (barely trained) unicycle model: the simulator's robot is a unicycle, the
+    planner reads the simulated detections through its tracker and sends TwistStamped, the recorder keeps both."""
+    from rosbags.highlevel import AnyReader
+
+    from sg_dqn_nav.training.config import TrainConfig
+    from sg_dqn_nav.training.train import train
+
+    model = train(TrainConfig(robot_kinematics="unicycle", episodes=2, val_interval=2, val_cases=2, batch_size=8,
+                              updates_per_episode=2, parallel_envs=2), tmp_path / "model", progress=False)
+    out = tmp_path / "demo"
+    result = subprocess.run([str(find_executable("sg-dqn-nav-demo")), "--robot", "--model", str(model), "--episodes",
+                             "2", "--output", str(out), "--timeout", "90"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stdout + result.stderr
+    assert "unicycle robot (+-3.142 rad a step), people from detections, stamped commands" in result.stdout
+    assert "social (episode means): min distance" in result.stdout
+    bags = find_bags(out / "bags")
+    assert [custom_metadata(b)["case_id"] for b in bags] == ["0", "1"]
+    with AnyReader([bags[0]]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert types["/cmd_vel"] == "geometry_msgs/msg/TwistStamped"
+    assert types["/people_detections"] == "geometry_msgs/msg/PoseArray"
+    episode = read_bag(bags[0], trajectory=False)
+    assert episode.record() and episode.counts["/people_detections"] == episode.counts["/odom"]
+    assert (out / "simple_test_case0000.gif").stat().st_size > 10_000
+    # a holonomic model is refused by the robot demo in one line, before any node starts
+    refused = subprocess.run([str(find_executable("sg-dqn-nav-demo")), "--robot", "--model",
+                              str(shipped_model("simple")), "--episodes", "1", "--output", str(tmp_path / "no")],
+                             capture_output=True, text=True, timeout=60)
+    assert refused.returncode == 2 and "cannot be built" in refused.stderr and "Traceback" not in refused.stderr
 
 
 def test_recorder_closes_its_bag_on_sigterm(tmp_path):

@@ -44,12 +44,16 @@ def code_version() -> str:
     return f"{__version__}+{sha}" if sha else __version__
 
 
-def shipped_model(scenario: str, policy: str = "sg_dqn") -> Path:
-    """Path of the trained model of ``policy`` that ships with the package for ``scenario``."""
-    path = MODELS_DIR / f"{policy}_{scenario}.pt"
+def shipped_model(scenario: str, policy: str = "sg_dqn", kinematics: str = "holonomic") -> Path:
+    """Path of the trained model of ``policy`` that ships with the package for ``scenario`` and the robot's
+    ``kinematics``: ``<policy>_<scenario>.pt`` (holonomic) or ``<policy>_<scenario>_unicycle.pt``."""
+    suffix = "" if kinematics == "holonomic" else f"_{kinematics}"
+    path = MODELS_DIR / f"{policy}_{scenario}{suffix}.pt"
     if not path.exists():
-        raise FileNotFoundError(f"no shipped {policy} model for scenario {scenario!r} at {path}; train one with "
-                                f"`sg-dqn-nav train --policy {policy} --scenario {scenario}` and pass --model")
+        how = "" if kinematics == "holonomic" else f" --set robot_kinematics={kinematics}"
+        raise FileNotFoundError(f"no shipped {policy} model for scenario {scenario!r} ({kinematics} robot) at {path}; "
+                                f"train one with `sg-dqn-nav train --policy {policy} --scenario {scenario}{how}` and "
+                                "pass --model")
     return path
 
 

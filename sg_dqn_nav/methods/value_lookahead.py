@@ -330,7 +330,7 @@ def value_policy(parts: ValueMethod, cfg: SimConfig, model: str | Path | None = 
     if planning_depth not in (None, 1) or planning_width not in (None, PlannerConfig.width):
         raise ValueError(f"{parts.name} decides by a one-step lookahead over all 81 actions: it takes no "
                          f"--planning-depth / --planning-width")
-    return ValueLookaheadPolicy.from_file(model or shipped_model(cfg.scenario, parts.name),
+    return ValueLookaheadPolicy.from_file(model or shipped_model(cfg.scenario, parts.name, cfg.robot_kinematics),
                                           expect_scenario=cfg.scenario, expect_policy=parts.name,
                                           terminal_mask=bool(terminal_mask), expect_robot=cfg)
 

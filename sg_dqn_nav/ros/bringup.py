@@ -16,6 +16,7 @@ import argparse
 import contextlib
 import ctypes
 import json
+import math
 import os
 import signal
 import subprocess
@@ -25,6 +26,8 @@ from datetime import datetime
 from pathlib import Path
 
 from crowd_sim_node.config import SCENARIOS
+
+from msg_adapters import topics as T
 
 from ..common.registry import POLICY_NAMES
 from ..common.settings import PlannerConfig
@@ -70,15 +73,23 @@ def child_commands(args: argparse.Namespace, bags: Path) -> dict[str, list[str]]
         return line
 
     planner = dict(policy=args.policy, scenario=args.scenario, lockstep=True, use_sim_time=True)
+    recorder = dict(output_dir=bags, policy=args.policy, use_sim_time=True)
+    sim = dict(scenario=args.scenario, phase=args.phase, first_case=args.first_case, episodes=args.episodes,
+               lockstep=True, wait_for_subscribers=2, startup_timeout=args.startup_timeout,
+               cmd_timeout=args.cmd_timeout)
     if args.model:
         planner["model"] = args.model
-    return {
-        "recorder": cmd("recorder", output_dir=bags, policy=args.policy, use_sim_time=True),
-        "planner": cmd("planner", **planner),
-        "crowd_sim": cmd("crowd_sim", scenario=args.scenario, phase=args.phase, first_case=args.first_case,
-                         episodes=args.episodes, lockstep=True, wait_for_subscribers=2,
-                         startup_timeout=args.startup_timeout, cmd_timeout=args.cmd_timeout),
-    }
+    if args.robot:
+        # What a differential-drive robot has: a unicycle base taking TwistStamped, people from a detector (the
+        # simulated one, in the sensor frame), the planner tracking them; the recorder keeps the detections too.
+        turn = f"{args.rotation_constraint!r}"
+        planner.update(robot_kinematics="unicycle", rotation_constraint=turn, people_input="detections",
+                       enable_stamped_cmd_vel=True)
+        sim.update(sim=f"robot_kinematics=unicycle;rotation_constraint={turn}", publish_detections=True,
+                   enable_stamped_cmd_vel=True)
+        recorder.update(enable_stamped_cmd_vel=True, topics="[" + ",".join((*T.RECORDED_TOPICS, T.PEOPLE)) + "]")
+    return {"recorder": cmd("recorder", **recorder), "planner": cmd("planner", **planner),
+            "crowd_sim": cmd("crowd_sim", **sim)}
 
 
 def _stop(procs: dict[str, subprocess.Popen], names, timeout: float) -> None:
@@ -112,7 +123,12 @@ def _check_policy(args: argparse.Namespace) -> None:
 
     cfg = SimConfig.for_scenario(args.scenario)
     build_policy(args.policy, args.scenario, args.model or "", -1, PlannerConfig.width, cfg.robot_radius,
-                 cfg.robot_v_pref)
+                 cfg.robot_v_pref, *_robot(args))
+
+
+def _robot(args: argparse.Namespace) -> tuple[str, float]:
+    """(robot_kinematics, rotation_constraint) of the demo's robot."""
+    return ("unicycle", args.rotation_constraint) if args.robot else ("holonomic", math.pi)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -135,7 +151,9 @@ def run(args: argparse.Namespace) -> int:
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                    PYTHONUNBUFFERED="1")
         env.pop("ROS_LOCALHOST_ONLY", None)
-        print(f"demo: {args.episodes} episode(s) of {args.policy} on {args.scenario} "
+        robot = (f", unicycle robot (+-{args.rotation_constraint:.3f} rad a step), people from detections, "
+                 "stamped commands") if args.robot else ""
+        print(f"demo: {args.episodes} episode(s) of {args.policy} on {args.scenario}{robot} "
               f"(ROS_DOMAIN_ID={domain}); logs in {logs}")
         t0 = time.monotonic()
         try:
@@ -194,9 +212,10 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
         from ..evaluate import evaluate
         from .planner_node import build_policy
 
-        cfg = SimConfig.for_scenario(args.scenario)
+        kinematics, turn = _robot(args)
+        cfg = SimConfig.for_scenario(args.scenario, robot_kinematics=kinematics, rotation_constraint=turn)
         policy = build_policy(args.policy, args.scenario, args.model or "", -1, PlannerConfig.width, cfg.robot_radius,
-                              cfg.robot_v_pref)
+                              cfg.robot_v_pref, kinematics, turn)
         metrics, _ = evaluate(policy, cfg, args.first_case, args.episodes, args.phase, progress=False)
         print("in-process `sg-dqn-nav evaluate` on the same cases (float64 state, no ROS):")
         print(format_table([(args.policy, metrics)]))
@@ -232,7 +251,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cmd-timeout", type=float, default=2.0,
                    help="wall seconds the simulator waits for each command (default 2)")
     p.add_argument("--compare-evaluate", action="store_true",
-                   help="also run `sg-dqn-nav evaluate` in-process on the same cases and print its row")
+                   help="also run `sg-dqn-nav evaluate` in-process on the same cases and print its row (on the "
+                        "true states: with --robot it is not the same run)")
+    p.add_argument("--robot", action="store_true",
+                   help="a differential-drive robot: unicycle kinematics, people from simulated detections through "
+                        "the planner's tracker, TwistStamped commands (the shipped unicycle model)")
+    p.add_argument("--rotation-constraint", type=float, default=math.pi,
+                   help="with --robot: the robot's largest turn a step, rad (the model's; default pi)")
     return p
 
 

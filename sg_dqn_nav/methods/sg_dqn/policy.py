@@ -134,7 +134,7 @@ def make_policy(cfg: SimConfig, model: str | Path | None = None, planning_depth:
     """The ``sg_dqn`` policy of ``sg_dqn_nav.methods.make_policy`` (the dueling DQN's at depth 0, ``name``): the
     checkpoint ``model`` (default: the shipped one of ``cfg.scenario``), planning depth d (default: the registry
     row's, 1) and width k (default ``PlannerConfig.width``), the planner's terminal mask (default on)."""
-    path = model or shipped_model(cfg.scenario, name)
+    path = model or shipped_model(cfg.scenario, name, cfg.robot_kinematics)
     checkpoint = load_checkpoint(path, expect_scenario=cfg.scenario, expect_robot=cfg)
     if trained_policy(checkpoint) != name:
         raise ValueError(f"{path} was trained as {trained_policy(checkpoint)!r}, not {name!r}: use --policy "
