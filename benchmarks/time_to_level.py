@@ -1,0 +1,89 @@
+"""Episodes and wall time until validation success first reaches a level and stays there at the next validation
+(issue 41's measure), per run and per group, and the validation curves against wall time.
+
+Each run folder is a training output (``val_log.json`` and ``train_log.csv``, whose rows carry the run's wall time
+``wall_time_s``); the groups are compared side by side only if they trained on the same machine at the same time.
+
+    python benchmarks/time_to_level.py --level 0.99 \
+        --group paper runs/paper_loop_v250_simple/seed_{17,27} \
+        --group counterfactual runs/cf_k5_lr1e-3_u20_simple/seed_{17,27} --plot docs/figures/time_to_level_simple.png
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+
+def read_run(folder: Path) -> tuple[list[dict], dict[int, float]]:
+    """(validation log, wall time in s at the end of each episode) of a run folder."""
+    val = json.loads((folder / "val_log.json").read_text())
+    with open(folder / "train_log.csv", newline="") as f:
+        wall = {int(row["episode"]): float(row["wall_time_s"]) for row in csv.DictReader(f)}
+    return val, wall
+
+
+def time_to_level(val: list[dict], wall: dict[int, float], level: float) -> tuple[int, float] | None:
+    """(episode, wall s) of the first validation at or above ``level`` whose next validation is too; None if none."""
+    points = sorted(val, key=lambda v: v["episode"])
+    for here, after in zip(points, points[1:]):
+        if here["success"] >= level and after["success"] >= level:
+            return here["episode"], wall.get(here["episode"], math.nan)
+    return None
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--level", type=float, required=True, help="validation success to reach (0.99 simple, 0.98 complex)")
+    p.add_argument("--group", nargs="+", action="append", required=True, metavar=("NAME", "RUN"),
+                   help="a name and its run folders; repeatable")
+    p.add_argument("--plot", type=Path, help="write validation success and navigation time against wall time here")
+    args = p.parse_args()
+    groups = {}
+    for name, *folders in args.group:
+        if not folders:
+            raise SystemExit(f"--group {name}: give its run folders")
+        groups[name] = {folder: read_run(Path(folder)) for folder in folders}
+    print(f"| group | run | episodes reached | reached {args.level} at episode | wall time (min) |")
+    print("|---|---|---|---|---|")
+    for name, runs in groups.items():
+        reached = []
+        for folder, (val, wall) in runs.items():
+            hit = time_to_level(val, wall, args.level)
+            last = max(v["episode"] for v in val)
+            reached.append(hit)
+            cell = f"{hit[0]} | {hit[1] / 60:.1f}" if hit else "not yet | -"
+            print(f"| {name} | {folder} | {last} | {cell} |")
+        if all(reached):
+            print(f"| {name} | mean | | {sum(h[0] for h in reached) / len(reached):.0f} | "
+                  f"{sum(h[1] for h in reached) / len(reached) / 60:.1f} |")
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        for (name, runs), color in zip(groups.items(), ("tab:gray", "tab:red", "tab:blue", "tab:green")):
+            for k, (val, wall) in enumerate(runs.values()):
+                points = [v for v in sorted(val, key=lambda v: v["episode"]) if v["episode"] in wall]
+                minutes = [wall[v["episode"]] / 60 for v in points]
+                label = name if k == 0 else None
+                top.plot(minutes, [v["success"] for v in points], color=color, marker=".", label=label)
+                bottom.plot(minutes, [v["nav_time"] for v in points], color=color, marker=".", label=label)
+        top.axhline(args.level, color="black", lw=0.8, ls="--")
+        top.set_ylabel("validation success")
+        top.set_ylim(0.5, 1.005)
+        bottom.set_ylabel("navigation time (s)")
+        bottom.set_xlabel("wall time of the run (min)")
+        top.legend()
+        fig.tight_layout()
+        args.plot.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(args.plot, dpi=120)
+        print(f"figure: {args.plot}")
+
+
+if __name__ == "__main__":
+    main()
