@@ -99,7 +99,6 @@ def test_every_counterfactual_transition_is_the_simulators_step_from_the_stored_
     np.testing.assert_allclose(cf["reward"][0].numpy(), reward, atol=2e-4)
     np.testing.assert_array_equal(cf["done"][0].numpy().astype(bool), done)
     assert (cf["action"][0] == every_action.reshape(1, -1)[0]).all()
-    torch.testing.assert_close(cf["robot"][0], batch["robot"][0].repeat_interleave(N_ACTIONS, 0))
     # the stored states lead to collisions, arrivals and ordinary steps
     assert (outcome == Outcome.COLLISION).sum() >= 5 and (outcome == Outcome.SUCCESS).sum() >= 5
     assert (outcome == Outcome.RUNNING).sum() >= n * N_ACTIONS // 2
@@ -116,6 +115,33 @@ def test_terminal_counterfactuals_weigh_nothing_when_terminal_transitions_are_dr
     dropped, kept = counterfactual_batch(*args, keep_terminal=False), counterfactual_batch(*args, keep_terminal=True)
     assert dropped["done"].sum() > 0
     assert torch.equal(dropped["weight"], 1.0 - dropped["done"]) and torch.equal(kept["weight"], torch.ones(1, n * 81))
+
+
+@pytest.mark.parametrize("dueling_mean", ["sample", "batch"])
+def test_one_q_forward_of_the_states_gives_the_loss_of_the_k_transitions_spelled_out(dueling_mean):
+    """The K counterfactuals of a state share it: Q(s, .) of the B states, gathered at the K actions, is the Q of the
+    B * K transitions written out one by one (also for the batch-centred dueling Q: each state repeated K times keeps
+    the batch mean)."""
+    from sg_dqn_nav.methods import make_learner
+    from sg_dqn_nav.methods.sg_dqn.learner import td_target
+
+    cfg = SimConfig.for_scenario("simple")
+    train_cfg = TrainConfig(counterfactual_actions=5, dueling_mean=dueling_mean)
+    learner = make_learner("sg_dqn", train_cfg, cfg, [7])
+    memory, _ = _stored_and_branched(cfg, "goal", episodes=4, every=5)
+    batch = memory.gather(torch.arange(memory.size[0])[None])
+    with torch.no_grad():
+        q = learner.q_net(batch["robot"], batch["humans"], batch["mask"])
+        cf = learner.counterfactual_batch(batch, q)
+        shared = learner.counterfactual_loss(batch, cf)
+        K = 5
+        spelled = {name: batch[name].repeat_interleave(K, dim=1) for name in ("robot", "humans", "mask")}
+        q_each = learner.q_net(spelled["robot"], spelled["humans"], spelled["mask"])
+        q_sa = q_each.gather(-1, cf["action"][..., None]).squeeze(-1)
+        err = (td_target(learner.q_net, cf, learner.step_discount, True) - q_sa) ** 2
+        want = (err * cf["weight"]).sum(-1) / cf["weight"].sum(-1)
+    torch.testing.assert_close(shared, want, rtol=1e-5, atol=1e-7)
+    assert torch.equal(cf["action"].reshape(1, -1, K), q.topk(K, dim=-1).indices)
 
 
 def test_the_chosen_actions_are_the_best_by_q_distinct_at_random_or_all():

@@ -29,9 +29,9 @@ def counterfactual_batch(batch: dict[str, torch.Tensor], actions: torch.Tensor, 
         unicycle's relative to its heading).
     :param keep_terminal: a transition that collides or reaches the goal counts (with ``done``) or is weighted 0
         (``TrainConfig.terminal_transitions``: the reference drops terminal transitions from its memory).
-    :return: a minibatch of S x (B * K) transitions (each state's K candidates consecutive) with the fields
-        ``td_loss`` reads: robot, humans, mask, action, reward, done (float), next_robot, next_humans, next_mask,
-        and ``weight`` (S, B * K) float, 0 for the dropped terminal ones.
+    :return: S x (B * K) transitions (each state's K candidates consecutive; their state is ``batch``'s, so that
+        one Q forward of the B states serves all K): action, reward, done (float), next_robot, next_humans,
+        next_mask, each (S, B * K, ...), and ``weight`` (S, B * K) float, 0 for the dropped terminal ones.
     """
     S, B, K = actions.shape
     robot = batch["robot"].reshape(S * B, -1)
@@ -43,9 +43,6 @@ def counterfactual_batch(batch: dict[str, torch.Tensor], actions: torch.Tensor, 
     done = (reward.collision | reward.reached_goal).reshape(S, B * K)
     weight = torch.ones(S, B * K) if keep_terminal else (~done).float()
     return {
-        "robot": robot.repeat_interleave(K, dim=0).reshape(S, B * K, -1),
-        "humans": humans.repeat_interleave(K, dim=0).reshape(S, B * K, *humans.shape[1:]),
-        "mask": m2.reshape(S, B * K, -1),
         "action": actions.reshape(S, B * K),
         "reward": reward.reward.reshape(S, B * K).float(),
         "done": done.float(),

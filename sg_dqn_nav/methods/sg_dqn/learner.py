@@ -27,14 +27,12 @@ from .policy import save_checkpoint
 
 
 def td_loss(q_net: torch.nn.Module, batch: dict[str, torch.Tensor], step_discount: float,
-            double_dqn: bool) -> torch.Tensor:
-    """Per-seed mean (y - Q(s, a))^2, (S,), with y = :func:`td_target`, weighted by ``batch["weight"]`` (S, B) if
-    it has one (counterfactual minibatches). Every tensor of ``batch`` leads with (S, B)."""
-    q_sa = q_net(batch["robot"], batch["humans"], batch["mask"]).gather(-1, batch["action"][..., None]).squeeze(-1)
-    err = (td_target(q_net, batch, step_discount, double_dqn) - q_sa) ** 2
-    if "weight" not in batch:
-        return err.mean(dim=-1)
-    return (err * batch["weight"]).sum(dim=-1) / batch["weight"].sum(dim=-1).clamp(min=1.0)
+            double_dqn: bool, q: torch.Tensor | None = None) -> torch.Tensor:
+    """Per-seed mean (y - Q(s, a))^2, (S,), with y = :func:`td_target`. Every tensor of ``batch`` leads with
+    (S, B). ``q``: Q(s, .) of the batch's states, (S, B, A), if already computed."""
+    q = q_net(batch["robot"], batch["humans"], batch["mask"]) if q is None else q
+    q_sa = q.gather(-1, batch["action"][..., None]).squeeze(-1)
+    return ((td_target(q_net, batch, step_discount, double_dqn) - q_sa) ** 2).mean(dim=-1)
 
 
 @torch.no_grad()
@@ -119,31 +117,44 @@ class QLearner(SeedStackLearner):
         ('extra', as SG-D3QN) or its loss added to this one's ('joint'). Returns the real minibatch's losses."""
         if not self.cfg.counterfactual_actions:
             return super().update(batch, active)
-        counterfactual = self.counterfactual_batch(batch)
         if self.cfg.counterfactual_update == "extra":
+            with torch.no_grad():
+                q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
+            counterfactual = self.counterfactual_batch(batch, q)
             losses = super().update(batch, active)
-            self.optimizer.minimize(self.counterfactual_loss(counterfactual), active, parts=[0])  # Q only
+            cf_loss = self.counterfactual_loss(batch, counterfactual)
+            self.optimizer.minimize(cf_loss, active, parts=[0])  # Q only
             return losses
-        td, model = self.losses(batch)
-        self.optimizer.minimize(td + self.counterfactual_loss(counterfactual) + (0.0 if model is None else model),
-                                active)
+        # one Q forward of the B states serves the real action and the K counterfactual ones
+        q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
+        counterfactual = self.counterfactual_batch(batch, q.detach())
+        td, model = self.losses(batch, q)
+        cf_loss = self.counterfactual_loss(batch, counterfactual, q)
+        self.optimizer.minimize(td + cf_loss + (0.0 if model is None else model), active)
         return torch.stack([td.detach(), torch.full_like(td, math.nan) if model is None else model.detach()], dim=1)
 
     @torch.no_grad()
-    def counterfactual_batch(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def counterfactual_batch(self, batch: dict[str, torch.Tensor], q: torch.Tensor) -> dict[str, torch.Tensor]:
         """The exact transitions of K actions from each state of ``batch`` (``sg_dqn_nav.common.counterfactual``),
-        (S, B * K), with the target network's values at their successors."""
+        (S, B * K), chosen by ``q`` = Q(s, .) (S, B, A), with the target network's values at their successors."""
         cfg = self.cfg
-        q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
         actions = choose_actions(q, cfg.counterfactual_actions, cfg.counterfactual_choice, self.counterfactual_rngs)
         cf = counterfactual_batch(batch, actions, self.planning_actions, self.sim_cfg.reward, self.sim_cfg.time_step,
                                   self.input_frame, self.kinematics, cfg.terminal_transitions)
         cf["next_target_q"] = self.target_values(cf["next_robot"], cf["next_humans"], cf["next_mask"])
         return cf
 
-    def counterfactual_loss(self, counterfactual: dict[str, torch.Tensor]) -> torch.Tensor:
-        """Per-seed TD loss (S,) of a :meth:`counterfactual_batch` (its dropped terminal transitions weigh 0)."""
-        return td_loss(self.q_net, counterfactual, self.step_discount, self.cfg.double_dqn)
+    def counterfactual_loss(self, batch: dict[str, torch.Tensor], counterfactual: dict[str, torch.Tensor],
+                            q: torch.Tensor | None = None) -> torch.Tensor:
+        """Per-seed weighted TD loss (S,) of a :meth:`counterfactual_batch` of ``batch``'s states (its dropped
+        terminal transitions weigh 0): Q(s, a') of the K actions from one forward of the B states (``q``, or a new
+        one), the targets at their B * K successors."""
+        q = self.q_net(batch["robot"], batch["humans"], batch["mask"]) if q is None else q
+        S, B, _ = q.shape
+        q_sa = q.gather(-1, counterfactual["action"].reshape(S, B, -1)).reshape(S, -1)
+        err = (td_target(self.q_net, counterfactual, self.step_discount, self.cfg.double_dqn) - q_sa) ** 2
+        weight = counterfactual["weight"]
+        return (err * weight).sum(dim=-1) / weight.sum(dim=-1).clamp(min=1.0)
 
     def seed_state(self, s: int) -> dict:
         return {**super().seed_state(s), "counterfactual_rng": self.counterfactual_rngs[s].get_state()}
@@ -153,11 +164,13 @@ class QLearner(SeedStackLearner):
         if "counterfactual_rng" in state:  # (states saved before the option have none: they never drew)
             self.counterfactual_rngs[s].set_state(state["counterfactual_rng"])
 
-    def losses(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor | None]:
+    def losses(self, batch: dict[str, torch.Tensor], q: torch.Tensor | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """:meth:`SeedStackLearner.losses`; ``q``: Q(s, .) of the batch's states if already computed."""
         if self.target_width == 0:
             batch = {**batch, "next_target_q": self.target_values(batch["next_robot"], batch["next_humans"],
                                                                   batch["next_mask"])}
-        td = td_loss(self.q_net, batch, self.step_discount, self.cfg.double_dqn)
+        td = td_loss(self.q_net, batch, self.step_discount, self.cfg.double_dqn, q)
         return td, (model_loss(self.env_model, batch) if self.uses_env_model else None)
 
     @torch.no_grad()
