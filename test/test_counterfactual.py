@@ -154,6 +154,11 @@ def test_the_chosen_actions_are_the_best_by_q_distinct_at_random_or_all():
     assert all(len(set(row.tolist())) == 5 for row in drawn.reshape(-1, 5))
     again = choose_actions(q, 5, "random", [torch.Generator().manual_seed(1), torch.Generator().manual_seed(2)])
     assert torch.equal(drawn, again) and not torch.equal(drawn[0], drawn[1])
+    # a seed that sits the update out draws nothing: its next draw is the one it would make alone
+    sitting = [torch.Generator().manual_seed(1), torch.Generator().manual_seed(2)]
+    choose_actions(q, 5, "random", sitting, active=torch.tensor([True, False]))
+    alone = torch.Generator().manual_seed(2)
+    assert torch.equal(choose_actions(q[1:], 5, "random", [sitting[1]]), choose_actions(q[1:], 5, "random", [alone]))
     assert torch.equal(choose_actions(q, N_ACTIONS, "top_q"), torch.arange(N_ACTIONS).expand(2, 7, N_ACTIONS))
 
 
@@ -196,3 +201,16 @@ def test_counterfactual_training_changes_the_learning_and_resumes_exactly(tmp_pa
 def test_bad_counterfactual_settings_are_refused_with_one_line(bad, message):
     with pytest.raises(ValueError, match=message):
         TrainConfig(**bad)
+
+
+def test_a_seed_with_random_counterfactuals_trains_in_a_group_as_alone(tmp_path):
+    """Each seed draws its counterfactual actions from its own stream: in a group it ends with the parameters it gets
+    alone (to the stacking's rounding, test_training_seeds.PARAM_TOL)."""
+    cfg = TrainConfig(**dict(SMALL, counterfactual_actions=5, counterfactual_choice="random", batch_size=16))
+    train_seeds(cfg, [7, 17], [tmp_path / "group" / "7", tmp_path / "group" / "17"], progress=False)
+    train_seeds(cfg, [17], [tmp_path / "alone" / "17"], progress=False)
+    group = torch.load(tmp_path / "group" / "17" / "train_state.pt", weights_only=False)["learner"]
+    alone = torch.load(tmp_path / "alone" / "17" / "train_state.pt", weights_only=False)["learner"]
+    assert torch.equal(group["counterfactual_rng"], alone["counterfactual_rng"])
+    for key, value in alone["q_net"].items():
+        assert torch.allclose(group["q_net"][key], value, atol=2e-5), key

@@ -53,15 +53,18 @@ def counterfactual_batch(batch: dict[str, torch.Tensor], actions: torch.Tensor, 
     }
 
 
-def choose_actions(q: torch.Tensor, k: int, how: str, generators: list[torch.Generator] | None = None
-                   ) -> torch.Tensor:
+def choose_actions(q: torch.Tensor, k: int, how: str, generators: list[torch.Generator] | None = None,
+                   active: torch.Tensor | None = None) -> torch.Tensor:
     """K distinct actions per state, (S, B, K): the K best of ``q`` (S, B, A) ('top_q'), or K drawn without
-    replacement, each seed from its own generator ('random'); all A when k = A."""
+    replacement, each seed from its own generator ('random'; a seed not in ``active`` (S,) bool draws nothing, so
+    that it draws what it would alone, where it sits the update out); all A when k = A."""
     S, B, A = q.shape
     if k == A:
         return torch.arange(A).expand(S, B, A)
     if how == "top_q":
         return q.topk(k, dim=-1).indices
     if how == "random":
-        return torch.stack([torch.rand(B, A, generator=g).argsort(dim=-1)[:, :k] for g in generators])
+        return torch.stack([torch.rand(B, A, generator=g).argsort(dim=-1)[:, :k]
+                            if active is None or bool(active[s]) else torch.zeros(B, k, dtype=torch.long)
+                            for s, g in enumerate(generators)])
     raise ValueError(f"counterfactual choice must be 'top_q' or 'random', got {how!r}")

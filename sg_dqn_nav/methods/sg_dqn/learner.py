@@ -120,25 +120,28 @@ class QLearner(SeedStackLearner):
         if self.cfg.counterfactual_update == "extra":
             with torch.no_grad():
                 q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
-            counterfactual = self.counterfactual_batch(batch, q)
+            counterfactual = self.counterfactual_batch(batch, q, active)
             losses = super().update(batch, active)
             cf_loss = self.counterfactual_loss(batch, counterfactual)
             self.optimizer.minimize(cf_loss, active, parts=[0])  # Q only
             return losses
         # one Q forward of the B states serves the real action and the K counterfactual ones
         q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
-        counterfactual = self.counterfactual_batch(batch, q.detach())
+        counterfactual = self.counterfactual_batch(batch, q.detach(), active)
         td, model = self.losses(batch, q)
         cf_loss = self.counterfactual_loss(batch, counterfactual, q)
         self.optimizer.minimize(td + cf_loss + (0.0 if model is None else model), active)
         return torch.stack([td.detach(), torch.full_like(td, math.nan) if model is None else model.detach()], dim=1)
 
     @torch.no_grad()
-    def counterfactual_batch(self, batch: dict[str, torch.Tensor], q: torch.Tensor) -> dict[str, torch.Tensor]:
+    def counterfactual_batch(self, batch: dict[str, torch.Tensor], q: torch.Tensor,
+                             active: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
         """The exact transitions of K actions from each state of ``batch`` (``sg_dqn_nav.common.counterfactual``),
-        (S, B * K), chosen by ``q`` = Q(s, .) (S, B, A), with the target network's values at their successors."""
+        (S, B * K), chosen by ``q`` = Q(s, .) (S, B, A) for the ``active`` seeds, with the target network's values
+        at their successors."""
         cfg = self.cfg
-        actions = choose_actions(q, cfg.counterfactual_actions, cfg.counterfactual_choice, self.counterfactual_rngs)
+        actions = choose_actions(q, cfg.counterfactual_actions, cfg.counterfactual_choice, self.counterfactual_rngs,
+                                 active)
         cf = counterfactual_batch(batch, actions, self.planning_actions, self.sim_cfg.reward, self.sim_cfg.time_step,
                                   self.input_frame, self.kinematics, cfg.terminal_transitions)
         cf["next_target_q"] = self.target_values(cf["next_robot"], cf["next_humans"], cf["next_mask"])
