@@ -39,14 +39,17 @@ def _nodes(context, out, episodes, recorder_params: dict | None = None, planner_
 
 def _recorder_fed_by_hand(context, output_dir, split_grace: float):
     """A recorder on sim time whose messages a test passes to ``_on_message`` itself, and a node that keeps a
-    command publisher up (the recorder waits for the commands of a topic that is still published)."""
+    planner's publishers up, as a live run has them: the recorder waits for the commands of a topic that is still
+    published, and for the planner's info while a planner publishes one. (Without the info publisher, a feed whose
+    /planner/info came after the first episode, as a live run under load gave it, filed it as late.)"""
     recorder = RecorderNode(context=context, parameter_overrides=params(
         output_dir=str(output_dir), use_sim_time=True, split_grace=split_grace))
     planner = Node("a_planner", context=context)
-    planner.create_publisher(T.TOPICS[T.CMD_VEL].msg_type, T.CMD_VEL, T.CMD_QOS)
+    for name in (T.CMD_VEL, T.PLANNER_INFO):
+        planner.create_publisher(T.TOPICS[name].msg_type, name, T.TOPICS[name].qos)
     deadline = time.monotonic() + 10
-    while recorder.count_publishers(f"/{T.CMD_VEL}") < 1:
-        assert time.monotonic() < deadline, "the recorder never saw the command publisher"
+    while min(recorder.count_publishers(f"/{name}") for name in (T.CMD_VEL, T.PLANNER_INFO)) < 1:
+        assert time.monotonic() < deadline, "the recorder never saw the planner's publishers"
         time.sleep(0.01)
     return recorder, planner
 
@@ -619,7 +622,8 @@ def live_messages(tmp_path_factory):
     return taken, records
 
 
-@pytest.mark.parametrize("order", ["reports_first", "steps_first", "states_first", "shuffled_0", "shuffled_1",
+@pytest.mark.parametrize("order", ["reports_first", "steps_first", "states_first", "info_late", "shuffled_0",
+                                   "shuffled_1",
                                    "shuffled_2", "late_joiner_0", "late_joiner_1", "late_joiner_2",
                                    "late_joiner_3", "lossy_0", "lossy_1", "lossy_2"])
 @pytest.mark.parametrize("split_grace", [60.0, 1e-9])
@@ -653,7 +657,13 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
         by_topic[T.STEP] = [m for i, m in enumerate(by_topic[T.STEP])
                             if not ends[1] <= i < ends[2] and rng.random() < 0.2]
     feed = []
-    if order in ("reports_first", "steps_first", "states_first", "late_joiner_0"):
+    if order == "info_late":  # the planner's latched info a few steps into the second episode (a live run under load)
+        info = by_topic[T.PLANNER_INFO]
+        rest = [args for args in taken if args[0] != T.PLANNER_INFO]
+        first_report = next(i for i, args in enumerate(rest) if args[0] == T.EPISODE)
+        later = [i for i, args in enumerate(rest) if args[0] == T.STEP and i > first_report][3]
+        feed = rest[:later + 1] + info + rest[later + 1:]
+    elif order in ("reports_first", "steps_first", "states_first", "late_joiner_0"):
         first = {"reports_first": [T.EPISODE], "steps_first": [T.STEP], "states_first": [T.ODOM, T.HUMANS],
                  "late_joiner_0": [T.EPISODE, T.STEP]}[order]
         for name in first:
