@@ -195,11 +195,11 @@ def _cmd_table(args: argparse.Namespace) -> int:
     # the paper's robot is holonomic: a unicycle table is compared with SG-D3QN's unicycle log instead
     published, label = ((SG_D3QN_UNICYCLE_LOG, "SG-D3QN's unicycle log (+-pi)") if unicycle
                         else (PAPER_ROWS, "the paper's rows"))
+    published = published.get(args.scenario, {})
     nan = float("nan")
     paper = [(f"{n} ({'SG-D3QN log' if unicycle else 'paper'})",
-              {"timeout": nan, "disc_rate": nan, "avg_return": nan, "run_time_ms": nan,
-               **published.get(args.scenario, {})[n]})
-             for n, _ in rows if n in published.get(args.scenario, {})]
+              {"timeout": nan, "disc_rate": nan, "avg_return": nan, "run_time_ms": nan, **published[n]})
+             for n, _ in rows if n in published]
     if paper:
         print(f"{label}:")
         print(format_table(paper))

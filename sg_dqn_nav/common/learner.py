@@ -77,8 +77,7 @@ class SeedStackLearner:
         losses (S, 2): TD, model (NaN without one)."""
         td, model = self.losses(batch)
         self.optimizer.minimize(td if model is None else td + model, active)
-        model = torch.full_like(td, math.nan) if model is None else model.detach()
-        return torch.stack([td.detach(), model], dim=1)
+        return loss_record(td, model)
 
     def copy_target(self) -> None:
         self.target_net.load_state_dict(getattr(self, self.online).state_dict())
@@ -98,6 +97,12 @@ class SeedStackLearner:
             for key, value in state[name].items():
                 own[key][s].copy_(value)  # in place: the parameters stay views of the optimizer's buffer
         self.optimizer.load_seed_state(s, state["optimizer"])
+
+
+def loss_record(td: torch.Tensor, model: torch.Tensor | None) -> torch.Tensor:
+    """A minibatch step's losses as :meth:`SeedStackLearner.update` returns them: (S, 2), TD and model (NaN without
+    one), detached."""
+    return torch.stack([td.detach(), torch.full_like(td, math.nan) if model is None else model.detach()], dim=1)
 
 
 def model_loss(model: torch.nn.Module, batch: dict[str, torch.Tensor]) -> torch.Tensor:

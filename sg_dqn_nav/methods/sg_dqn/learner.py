@@ -9,8 +9,6 @@ policy's greedy choice.
 """
 from __future__ import annotations
 
-import math
-
 import torch
 
 from crowd_sim_node.config import SimConfig
@@ -18,7 +16,7 @@ from crowd_sim_node.frames import N_ACTIONS, sim_action_table
 
 from ...common.counterfactual import choose_actions, counterfactual_batch
 from ...common.layers import stack_seeds, unstack_seed
-from ...common.learner import SeedStackLearner, model_loss
+from ...common.learner import SeedStackLearner, loss_record, model_loss
 from ...common.optim import SeedAdam, SeedsFlattened
 from ...common.settings import PlannerConfig
 from .networks import DuelingQNetwork, EnvironmentModel, ModelConfig
@@ -117,21 +115,16 @@ class QLearner(SeedStackLearner):
         ('extra', as SG-D3QN) or its loss added to this one's ('joint'). Returns the real minibatch's losses."""
         if not self.cfg.counterfactual_actions:
             return super().update(batch, active)
-        if self.cfg.counterfactual_update == "extra":
-            with torch.no_grad():
-                q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
-            counterfactual = self.counterfactual_batch(batch, q, active)
-            losses = super().update(batch, active)
-            cf_loss = self.counterfactual_loss(batch, counterfactual)
-            self.optimizer.minimize(cf_loss, active, parts=[0])  # Q only
-            return losses
-        # one Q forward of the B states serves the real action and the K counterfactual ones
+        # one Q forward of the B states chooses the K actions and gives the real TD loss (and, 'joint', theirs)
         q = self.q_net(batch["robot"], batch["humans"], batch["mask"])
         counterfactual = self.counterfactual_batch(batch, q.detach(), active)
         td, model = self.losses(batch, q)
-        cf_loss = self.counterfactual_loss(batch, counterfactual, q)
-        self.optimizer.minimize(td + cf_loss + (0.0 if model is None else model), active)
-        return torch.stack([td.detach(), torch.full_like(td, math.nan) if model is None else model.detach()], dim=1)
+        loss = td if model is None else td + model
+        joint = self.cfg.counterfactual_update == "joint"
+        self.optimizer.minimize(loss + self.counterfactual_loss(batch, counterfactual, q) if joint else loss, active)
+        if not joint:  # 'extra': a second step, Q only, from Q after the first
+            self.optimizer.minimize(self.counterfactual_loss(batch, counterfactual), active, parts=[0])
+        return loss_record(td, model)
 
     @torch.no_grad()
     def counterfactual_batch(self, batch: dict[str, torch.Tensor], q: torch.Tensor,
