@@ -66,16 +66,18 @@ def main() -> None:
         import matplotlib.pyplot as plt
 
         fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+        lowest = 0.5  # the success axis starts at 0.5 unless a run sits below it (a collapsed seed must show)
         for (name, runs), color in zip(groups.items(), ("tab:gray", "tab:red", "tab:blue", "tab:green")):
             for k, (val, wall) in enumerate(runs.values()):
                 points = [v for v in sorted(val, key=lambda v: v["episode"]) if v["episode"] in wall]
                 minutes = [wall[v["episode"]] / 60 for v in points]
                 label = name if k == 0 else None
                 top.plot(minutes, [v["success"] for v in points], color=color, marker=".", label=label)
+                lowest = min([lowest] + [v["success"] for v in points])
                 bottom.plot(minutes, [v["nav_time"] for v in points], color=color, marker=".", label=label)
         top.axhline(args.level, color="black", lw=0.8, ls="--")
         top.set_ylabel("validation success")
-        top.set_ylim(0.5, 1.005)
+        top.set_ylim(max(0.0, lowest - 0.02), 1.005)
         bottom.set_ylabel("navigation time (s)")
         bottom.set_xlabel("wall time of the run (min)")
         top.legend()
