@@ -2,7 +2,9 @@
 (issue 41's measure), per run and per group, and the validation curves against wall time.
 
 Each run folder is a training output (``val_log.json`` and ``train_log.csv``, whose rows carry the run's wall time
-``wall_time_s``); the groups are compared side by side only if they trained on the same machine at the same time.
+``wall_time_s`` and, since 2026-12-25, its processes' CPU time ``cpu_time_s``); the groups are compared side by side
+only if they trained on the same machine at the same time. ``--clock cpu`` compares CPU time, which is what survives
+runs that shared the cores unevenly (one finishing early, others at another priority).
 
     python benchmarks/time_to_level.py --level 0.99 \
         --group paper runs/paper_loop_v250_simple/seed_{17,27} \
@@ -17,11 +19,16 @@ import math
 from pathlib import Path
 
 
-def read_run(folder: Path) -> tuple[list[dict], dict[int, float]]:
-    """(validation log, wall time in s at the end of each episode) of a run folder."""
+CLOCKS = {"wall": "wall_time_s", "cpu": "cpu_time_s"}
+
+
+def read_run(folder: Path, clock: str = "wall") -> tuple[list[dict], dict[int, float]]:
+    """(validation log, the run's clock in s at the end of each episode) of a run folder; ``clock`` 'wall' or 'cpu'
+    (NaN where the log has none: a run trained before CPU time was logged)."""
     val = json.loads((folder / "val_log.json").read_text())
+    column = CLOCKS[clock]
     with open(folder / "train_log.csv", newline="") as f:
-        wall = {int(row["episode"]): float(row["wall_time_s"]) for row in csv.DictReader(f)}
+        wall = {int(row["episode"]): float(row[column]) if row.get(column) else math.nan for row in csv.DictReader(f)}
     return val, wall
 
 
@@ -39,14 +46,16 @@ def main() -> None:
     p.add_argument("--level", type=float, required=True, help="validation success to reach (0.99 simple, 0.98 complex)")
     p.add_argument("--group", nargs="+", action="append", required=True, metavar=("NAME", "RUN"),
                    help="a name and its run folders; repeatable")
+    p.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
+                   help="wall clock of the run, or the CPU time of its processes (default wall)")
     p.add_argument("--plot", type=Path, help="write validation success and navigation time against wall time here")
     args = p.parse_args()
     groups = {}
     for name, *folders in args.group:
         if not folders:
             raise SystemExit(f"--group {name}: give its run folders")
-        groups[name] = {folder: read_run(Path(folder)) for folder in folders}
-    print(f"| group | run | episodes reached | reached {args.level} at episode | wall time (min) |")
+        groups[name] = {folder: read_run(Path(folder), args.clock) for folder in folders}
+    print(f"| group | run | episodes reached | reached {args.level} at episode | {args.clock} time (min) |")
     print("|---|---|---|---|---|")
     for name, runs in groups.items():
         reached = []
@@ -79,7 +88,7 @@ def main() -> None:
         top.set_ylabel("validation success")
         top.set_ylim(max(0.0, lowest - 0.02), 1.005)
         bottom.set_ylabel("navigation time (s)")
-        bottom.set_xlabel("wall time of the run (min)")
+        bottom.set_xlabel(f"{args.clock} time of the run (min)")
         top.legend()
         fig.tight_layout()
         args.plot.parent.mkdir(parents=True, exist_ok=True)

@@ -2,6 +2,7 @@
 checkpoints, and exact resume of training."""
 from __future__ import annotations
 
+import csv
 import copy
 import json
 import math
@@ -508,6 +509,37 @@ def test_training_writes_its_files_and_resumes_exactly(tmp_path: Path):
     train(TrainConfig(**TINY), split, resume=True, progress=False)
     a, b = _weights(straight / "last.pt"), _weights(split / "last.pt")
     assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def _log_column(out: Path, name: str) -> list[float]:
+    with open(out / "train_log.csv", newline="") as f:
+        return [float(row[name]) if row[name] else math.nan for row in csv.DictReader(f)]
+
+
+def test_the_training_log_counts_cpu_time_across_a_resume(tmp_path: Path):
+    """cpu_time_s (the processes' CPU seconds, what runs that shared the cores unevenly compare by) grows and
+    carries over a resume; a state saved before it was counted makes it unknown, and the log still writes."""
+    train(TrainConfig(**dict(TINY, episodes=3)), tmp_path / "run", progress=False)
+    first = _log_column(tmp_path / "run", "cpu_time_s")
+    assert len(first) == 3 and 0 < first[0] <= first[-1]
+    state = torch.load(tmp_path / "run" / "train_state.pt", weights_only=False)
+    state["train_config"]["episodes"] = 6
+    torch.save(state, tmp_path / "run" / "train_state.pt")
+    train(TrainConfig(**TINY), tmp_path / "run", resume=True, progress=False)
+    resumed = _log_column(tmp_path / "run", "cpu_time_s")
+    assert resumed[:3] == first and resumed[3] > first[-1]
+    # a state and history written before 2026-12-25: no CPU time in them
+    train(TrainConfig(**dict(TINY, episodes=3)), tmp_path / "old", progress=False)
+    state = torch.load(tmp_path / "old" / "train_state.pt", weights_only=False)
+    del state["cpu_elapsed"]
+    for row in state["history"]:
+        del row["cpu_time_s"]
+    state["train_config"]["episodes"] = 6
+    torch.save(state, tmp_path / "old" / "train_state.pt")
+    train(TrainConfig(**TINY), tmp_path / "old", resume=True, progress=False)
+    old = _log_column(tmp_path / "old", "cpu_time_s")
+    assert len(old) == 6 and all(math.isnan(v) for v in old)
+    assert _log_column(tmp_path / "old", "wall_time_s")[5] > 0
 
 
 def test_resume_refuses_a_different_config(tmp_path: Path):

@@ -267,7 +267,7 @@ class SeedGroupTrainer:
         self.memory = ReplayMemory(cfg.replay_capacity, self.sim_cfg.human_num, self.S, self.learner.target_width,
                                    cfg.input_frame)
         self.sims = BatchCrowdSim(self.sim_cfg, self.S * self.P)
-        self.episodes_done, self.elapsed_before = 0, 0.0
+        self.episodes_done, self.elapsed_before, self.cpu_before = 0, 0.0, 0.0
         self.timings = timings
         for key in ("collect_s", "update_s", "validate_s"):
             timings.setdefault(key, 0.0)
@@ -277,10 +277,16 @@ class SeedGroupTrainer:
             self.bar = tqdm(total=cfg.episodes, unit="ep", dynamic_ncols=True,
                             desc=f"train {cfg.policy} {cfg.scenario} seeds {','.join(map(str, seeds))}")
         self.log = self.bar.write if self.bar is not None else (lambda msg: print(msg, flush=True))
-        self.t_start = time.perf_counter()
+        self.t_start, self.cpu_start = time.perf_counter(), time.process_time()
 
     def wall_time(self) -> float:
+        """Seconds of wall clock the run has trained, over every process that trained it (resumed runs)."""
         return self.elapsed_before + time.perf_counter() - self.t_start
+
+    def cpu_time(self) -> float:
+        """CPU seconds the training processes have used (all threads; NaN once resumed from a state that did not
+        count them): what two runs that shared the cores unevenly compare by."""
+        return self.cpu_before + time.process_time() - self.cpu_start
 
     # ------------------------------------------------------------------------------- the loop
     def run(self, resume: bool, prefill) -> list[Path]:
@@ -381,7 +387,7 @@ class SeedGroupTrainer:
     def log_round(self, n: int, got: _Round, losses: torch.Tensor, active: list[bool]) -> None:
         cfg, P = self.cfg, self.P
         step_discount = self.learner.step_discount
-        now = self.wall_time()
+        now, cpu = self.wall_time(), self.cpu_time()
         for s, run in enumerate(self.runs):
             for j in range(n):
                 b, ep = s * P + j, self.episodes_done + j
@@ -397,6 +403,7 @@ class SeedGroupTrainer:
                     "q_loss": float(chunk[:, 0].nanmean()) if active[s] else math.nan,
                     "model_loss": float(chunk[:, 1].nanmean()) if active[s] else math.nan,
                     "wall_time_s": now,
+                    "cpu_time_s": cpu,
                 })
         done = self.episodes_done + n
         if self.bar is not None:
@@ -436,7 +443,8 @@ class SeedGroupTrainer:
                 "format": TRAIN_STATE_FORMAT, "train_config": run.cfg.to_dict(), "learner": learner.seed_state(s),
                 "memory": self.memory.seed_state_dict(s), "sample_rng": run.sample_rng.get_state(),
                 "explore_rng": run.explore_rng.bit_generator.state, "episodes_done": episodes,
-                "best": run.best, "elapsed": info["wall_time_s"], "history": run.history,
+                "best": run.best, "elapsed": info["wall_time_s"], "cpu_elapsed": self.cpu_time(),
+                "history": run.history,
                 "val_history": run.val_history,
             }, tmp)
             tmp.replace(run.out / "train_state.pt")
@@ -472,6 +480,9 @@ class SeedGroupTrainer:
             run.best, run.history, run.val_history = st["best"], st["history"], st["val_history"]
             done_counts.add(st["episodes_done"])
             self.elapsed_before = max(self.elapsed_before, st["elapsed"])
+            # a state saved before CPU time was counted makes it unknown (NaN) for the rest of the run
+            cpu = st.get("cpu_elapsed", math.nan)
+            self.cpu_before = math.nan if math.isnan(cpu) or math.isnan(self.cpu_before) else max(self.cpu_before, cpu)
         if len(done_counts) != 1:
             raise ValueError(f"--resume: the seeds' states are at different episodes {sorted(done_counts)}")
         self.episodes_done = done_counts.pop()
@@ -512,7 +523,8 @@ def train(cfg: TrainConfig, out: str | Path, resume: bool = False, progress: boo
 def write_logs(out: Path, history: list[dict], val_history: list[dict]) -> None:
     if history:
         with open(out / "train_log.csv", "w", newline="") as f:
-            w = csv.DictWriter(f, fieldnames=list(history[0].keys()))
+            # every column any row has (a run resumed from an older state has rows without the newer ones)
+            w = csv.DictWriter(f, fieldnames=list(dict.fromkeys(key for row in history for key in row)))
             w.writeheader()
             w.writerows(history)
     (out / "val_log.json").write_text(json.dumps(val_history, indent=1))
