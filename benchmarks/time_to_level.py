@@ -1,8 +1,9 @@
 """Episodes and wall time until validation success first reaches a level and stays there at the next validation
 (issue 41's measure), per run and per group, and the validation curves against wall time.
 
-Each run folder is a training output (``val_log.json`` and ``train_log.csv``, whose rows carry the run's wall time
-``wall_time_s`` and, since 2026-12-25, its processes' CPU time ``cpu_time_s``); the groups are compared side by side
+Each run folder is a training output or its archive (``val_log.json``, whose entries carry the run's wall time
+``wall_time_s`` and its processes' CPU time ``cpu_time_s`` since 2026-12-25; an older run's wall times are read from
+its ``train_log.csv``); the groups are compared side by side
 only if they trained on the same machine at the same time. ``--clock cpu`` compares CPU time, which is what survives
 runs that shared the cores unevenly (one finishing early, others at another priority).
 
@@ -23,13 +24,19 @@ CLOCKS = {"wall": "wall_time_s", "cpu": "cpu_time_s"}
 
 
 def read_run(folder: Path, clock: str = "wall") -> tuple[list[dict], dict[int, float]]:
-    """(validation log, the run's clock in s at the end of each episode) of a run folder; ``clock`` 'wall' or 'cpu'
-    (NaN where the log has none: a run trained before CPU time was logged)."""
+    """(validation log, the run's clock in s at each validation point) of a run folder; ``clock`` 'wall' or 'cpu'.
+    The validation log carries the clocks since 2026-12-25 (an archive has them too); an older run's are read from
+    its ``train_log.csv`` (NaN where it has none: CPU time was not logged before)."""
     val = json.loads((folder / "val_log.json").read_text())
     column = CLOCKS[clock]
-    with open(folder / "train_log.csv", newline="") as f:
-        wall = {int(row["episode"]): float(row[column]) if row.get(column) else math.nan for row in csv.DictReader(f)}
-    return val, wall
+    if all(column in v for v in val):
+        return val, {int(v["episode"]): float(v[column]) for v in val}
+    log = folder / "train_log.csv"
+    if not log.exists():
+        raise SystemExit(f"{folder}: its val_log.json has no {column} and there is no train_log.csv beside it")
+    with open(log, newline="") as f:
+        clocks = {int(row["episode"]): float(row[column]) if row.get(column) else math.nan for row in csv.DictReader(f)}
+    return val, clocks
 
 
 def time_to_level(val: list[dict], wall: dict[int, float], level: float) -> tuple[int, float] | None:

@@ -26,6 +26,7 @@ from sg_dqn_nav.training.selection import select_checkpoint, validate_checkpoint
 from sg_dqn_nav.methods.sg_dqn.policy import Checkpoint, SGDQNPolicy, load_checkpoint, save_checkpoint
 from sg_dqn_nav.training.train import ReplayMemory, train
 from sg_dqn_nav.training.config import TrainConfig
+from sg_dqn_nav.tools.curves import read_train_log
 
 from scenes import random_world_state
 
@@ -528,6 +529,10 @@ def test_the_training_log_counts_cpu_time_across_a_resume(tmp_path: Path):
     train(TrainConfig(**TINY), tmp_path / "run", resume=True, progress=False)
     resumed = _log_column(tmp_path / "run", "cpu_time_s")
     assert resumed[:3] == first and resumed[3] > first[-1]
+    val = json.loads((tmp_path / "run" / "val_log.json").read_text())  # the clocks at each validation point
+    assert [v["episode"] for v in val] == [0, 3, 6]
+    assert 0 < val[0]["cpu_time_s"] < val[1]["cpu_time_s"] <= resumed[3] < val[2]["cpu_time_s"]
+    assert val[1]["wall_time_s"] < val[2]["wall_time_s"]
     # a state and history written before 2026-12-25: no CPU time in them
     train(TrainConfig(**dict(TINY, episodes=3)), tmp_path / "old", progress=False)
     state = torch.load(tmp_path / "old" / "train_state.pt", weights_only=False)
@@ -539,6 +544,8 @@ def test_the_training_log_counts_cpu_time_across_a_resume(tmp_path: Path):
     train(TrainConfig(**TINY), tmp_path / "old", resume=True, progress=False)
     old = _log_column(tmp_path / "old", "cpu_time_s")
     assert len(old) == 6 and all(math.isnan(v) for v in old)
+    rows = read_train_log(tmp_path / "old" / "train_log.csv")  # the empty cells of the older rows read as NaN
+    assert len(rows) == 6 and math.isnan(rows[0]["cpu_time_s"]) and rows[0]["wall_time_s"] > 0
     assert _log_column(tmp_path / "old", "wall_time_s")[5] > 0
 
 

@@ -142,6 +142,12 @@ def test_a_group_resumes_exactly(tmp_path):
         train_seeds(cfg6, [7, 17], split, resume=True, progress=False)
 
 
+def _without_clocks(val_log: Path) -> list[dict]:
+    """A validation log without the run's clocks (two runs of the same numbers took their own time)."""
+    return [{k: v for k, v in entry.items() if k not in ("wall_time_s", "cpu_time_s")}
+            for entry in json.loads(val_log.read_text())]
+
+
 def test_a_run_stopped_before_its_first_episode_resumes_exactly_and_validates_episode_0_once(tmp_path, monkeypatch):
     from sg_dqn_nav.training.train import SeedGroupTrainer
 
@@ -164,7 +170,7 @@ def test_a_run_stopped_before_its_first_episode_resumes_exactly_and_validates_ep
     train_seeds(cfg, [7, 17], split, resume=True, progress=False)
     for a, b in zip(straight, split):
         assert [v["episode"] for v in json.loads((b / "val_log.json").read_text())] == [0, 3]
-        assert json.loads((a / "val_log.json").read_text()) == json.loads((b / "val_log.json").read_text())
+        assert _without_clocks(a / "val_log.json") == _without_clocks(b / "val_log.json")
         wa = torch.load(a / "last.pt", weights_only=False)["q_net"]
         wb = torch.load(b / "last.pt", weights_only=False)["q_net"]
         assert all(torch.equal(wa[k], wb[k]) for k in wa)

@@ -42,12 +42,14 @@ METHOD_COLORS = {name: m.color for name, m in METHODS.items()}
 
 
 def read_train_log(path: str | Path) -> list[dict]:
-    """A run's ``train_log.csv`` as dicts: ``outcome`` a string, every other column a float."""
+    """A run's ``train_log.csv`` as dicts: ``outcome`` a string, every other column a float (NaN where a row has
+    no value: a run resumed from an older state has early rows without the newer columns, e.g. ``cpu_time_s``)."""
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path} does not exist (a `sg-dqn-nav train --out` folder holds it)")
     with open(path, newline="") as f:
-        return [{k: (v if k == "outcome" else float(v)) for k, v in row.items()} for row in csv.DictReader(f)]
+        return [{k: (v if k == "outcome" else float(v) if v != "" else math.nan) for k, v in row.items()}
+                for row in csv.DictReader(f)]
 
 
 def running_mean(x, window: int = 100) -> np.ndarray:

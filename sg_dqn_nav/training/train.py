@@ -428,6 +428,8 @@ class SeedGroupTrainer:
             metrics = compute_metrics(records, sim_cfg.time_limit, sim_cfg.time_step, cfg.gamma, sim_cfg.robot_v_pref)
             metrics.pop("run_time_ms")
             metrics["episode"] = episodes
+            # the run's clocks at this point: what time to a validation level is read from (benchmarks/time_to_level.py)
+            metrics["wall_time_s"], metrics["cpu_time_s"] = self.wall_time(), self.cpu_time()
             run.val_history.append(metrics)
             info = {"episodes": episodes, "seed": run.cfg.seed, "policy": cfg.policy, "val": metrics,
                     "train_config": run.cfg.to_dict(), "wall_time_s": self.wall_time()}
