@@ -32,8 +32,8 @@ def read_run(folder: Path, clock: str = "wall") -> tuple[list[dict], dict[int, f
     if all(column in v for v in val):
         return val, {int(v["episode"]): float(v[column]) for v in val}
     log = folder / "train_log.csv"
-    if not log.exists():
-        raise SystemExit(f"{folder}: its val_log.json has no {column} and there is no train_log.csv beside it")
+    if not log.exists():  # an archive of an older run: its validation points without their times (shown as nan)
+        return val, {}
     with open(log, newline="") as f:
         clocks = {int(row["episode"]): float(row[column]) if row.get(column) else math.nan for row in csv.DictReader(f)}
     return val, clocks
@@ -48,6 +48,19 @@ def time_to_level(val: list[dict], wall: dict[int, float], level: float) -> tupl
     return None
 
 
+def print_curves(groups: dict[str, dict[str, tuple[list[dict], dict[int, float]]]]) -> None:
+    """Every validation point of every run (success / nav. time s), episodes as rows; blank where a run stopped."""
+    logs = {(name, folder): {int(v["episode"]): v for v in val}
+            for name, runs in groups.items() for folder, (val, _) in runs.items()}
+    episodes = sorted(set().union(*logs.values()))
+    print()
+    print("| episode | " + " | ".join(f"{name} {Path(folder).name}" for name, folder in logs) + " |")
+    print("|" + "---|" * (1 + len(logs)))
+    for ep in episodes:
+        cells = [f"{log[ep]['success']:.2f} / {log[ep]['nav_time']:.2f}" if ep in log else "" for log in logs.values()]
+        print(f"| {ep} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--level", type=float, required=True, help="validation success to reach (0.99 simple, 0.98 complex)")
@@ -55,6 +68,8 @@ def main() -> None:
                    help="a name and its run folders; repeatable")
     p.add_argument("--clock", choices=sorted(CLOCKS), default="wall",
                    help="wall clock of the run, or the CPU time of its processes (default wall)")
+    p.add_argument("--curves", action="store_true",
+                   help="also print every validation point: each run's success / nav. time, episodes as rows")
     p.add_argument("--plot", type=Path, help="write validation success and navigation time against wall time here")
     args = p.parse_args()
     groups = {}
@@ -75,6 +90,8 @@ def main() -> None:
         if all(reached):
             print(f"| {name} | mean | | {sum(h[0] for h in reached) / len(reached):.0f} | "
                   f"{sum(h[1] for h in reached) / len(reached) / 60:.1f} |")
+    if args.curves:
+        print_curves(groups)
     if args.plot:
         import matplotlib
 
