@@ -710,3 +710,26 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
     if not order.startswith(("late_joiner", "lossy")) and split_grace > 1:
         assert sorted(steps_by_case) == [0, 1, 2, 3]
         assert [read_bag(b).record().rewards for b in sorted(bags)] == [r.rewards for r in records]
+
+
+def test_the_demo_report_draws_the_episodes_bags_not_a_skipped_one_that_sorts_first(run, tmp_path, capsys):
+    """A late_messages bag (commands that came after their episode's bag closed) sorts before the episodes' bags;
+    the demo's report took the first bag for its GIF and failed on it with a traceback (seen under load)."""
+    import argparse
+    import shutil
+
+    from sg_dqn_nav.ros.bringup import _report
+
+    out, bags, _ = run
+    folder = tmp_path / "bags"
+    shutil.copytree(out, folder)
+    late = folder / "late_messages"  # a bag with no episode in it: bag_metrics skips it
+    shutil.copytree(folder / bags[0].name, late)
+    mcap = next(late.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])
+    assert find_bags(folder)[0] == late
+    code = _report(argparse.Namespace(compare_evaluate=False, episodes=EPISODES), tmp_path, folder, 1.0, False)
+    assert code == 0
+    text = capsys.readouterr().out
+    assert f"animation of the first episode: {tmp_path / sorted(bags)[0].name}.gif" in text
+    assert (tmp_path / f"{sorted(bags)[0].name}.gif").is_file() and "skipped 1 bag(s)" in text

@@ -453,7 +453,8 @@ def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, li
     :class:`BadBag` on the first unreadable one instead.
 
     :return: one (key, records, metrics) per (policy, scenario, phase) group, where key holds those
-        three, ``bags``, ``skipped`` (their count), ``skipped_bags`` ([(path, message naming it)]) and
+        three, ``bags`` (how many counted), ``counted_bags`` (their paths, sorted), ``skipped`` (their count),
+        ``skipped_bags`` ([(path, message naming it)]) and
         ``recovered`` (the same, for the open bags that counted).
     """
     groups: dict[tuple, dict] = {}
@@ -491,11 +492,12 @@ def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, li
                                          f"{ep.report.case_id}) is whole and counted"))
         r = ep.report
         key = (ep.metadata.get("policy", "unknown"), r.scenario, r.phase)
-        g = groups.setdefault(key, {"records": [], "config": (r.time_limit, r.time_step, r.v_pref)})
+        g = groups.setdefault(key, {"records": [], "paths": [], "config": (r.time_limit, r.time_step, r.v_pref)})
         if g["config"] != (r.time_limit, r.time_step, r.v_pref):
             raise ValueError(f"{path}: time limit/step/v_pref {(r.time_limit, r.time_step, r.v_pref)} differ from "
                              f"{g['config']} of the other {r.scenario} bags")
         g["records"].append(record)
+        g["paths"].append(str(path))
     if not groups:
         reasons = "; ".join(message for _, message in skipped[:3])
         detail = f": {reasons}" if reasons else ""
@@ -506,7 +508,8 @@ def bag_metrics(folder: str | Path, strict: bool = False) -> list[tuple[dict, li
         records = sorted(g["records"], key=lambda rec: rec.case_id)
         metrics = compute_metrics(records, time_limit, time_step, v_pref=v_pref)
         out.append(({"policy": policy, "scenario": scenario, "phase": phase, "bags": len(records),
-                     "skipped": len(skipped), "skipped_bags": skipped, "recovered": recovered}, records, metrics))
+                     "counted_bags": sorted(g["paths"]), "skipped": len(skipped), "skipped_bags": skipped,
+                     "recovered": recovered}, records, metrics))
     return out
 
 

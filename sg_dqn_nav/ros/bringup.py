@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interrupted: bool) -> int:
     """Metrics table from the bags, optional in-process comparison, figure; returns the exit code."""
-    from .bags import bag_metrics, find_bags, format_report, read_bag
+    from .bags import bag_metrics, format_report, read_bag
     from ..tools.figures import trajectory_figure
 
     try:
@@ -219,14 +219,16 @@ def _report(args: argparse.Namespace, out: Path, bags: Path, wall: float, interr
         metrics, _ = evaluate(policy, cfg, args.first_case, args.episodes, args.phase, progress=False)
         print("in-process `sg-dqn-nav evaluate` on the same cases (float64 state, no ROS):")
         print(format_table([(args.policy, metrics)]))
-    figure = trajectory_figure([read_bag(p) for p in find_bags(bags)[:6]], out / "trajectories.png")
+    # the episodes' own bags: not a late_messages bag, a cut one or any other that bag_metrics skipped
+    episode_bags = sorted(Path(p) for key, _, _ in groups for p in key["counted_bags"])
+    figure = trajectory_figure([read_bag(p) for p in episode_bags[:6]], out / "trajectories.png")
     (out / "metrics.json").write_text(json.dumps([{**key, **metrics, "run_time_ms": None}  # N/A from bags
                                                   for key, _, metrics in groups], indent=1))
     print(f"figure: {figure}")
     from ..tools.render import write
     from .figure import frames_from_bag
 
-    first = find_bags(bags)[0]
+    first = episode_bags[0]
     gif = write(frames_from_bag(first), out / f"{first.name}.gif")
     print(f"animation of the first episode: {gif}")
     complete = finished == args.episodes
