@@ -18,7 +18,7 @@ from sg_dqn_nav.cli import main as cli_main  # noqa: E402
 from sg_dqn_nav.ros.bags import bag_metrics, custom_metadata, find_bags, read_bag, typestore  # noqa: E402
 from sg_dqn_nav.ros.planner_node import PlannerNode  # noqa: E402
 from sg_dqn_nav.ros.player_node import PlayerNode  # noqa: E402
-from sg_dqn_nav.ros.recorder_node import RecorderNode  # noqa: E402
+from sg_dqn_nav.ros.recorder_node import LATE_BAG, RecorderNode  # noqa: E402
 from sg_dqn_nav.ros.testing import (executor_with, matched, params, publisher_of, ros_context,  # noqa: E402
                                     spin_future, spin_until, subscription_of)
 
@@ -692,7 +692,7 @@ def test_every_message_goes_into_its_episodes_bag_whatever_the_topics_order(live
     steps_by_case = {}
     for bag in bags:
         ep = read_bag(bag)
-        if bag.name.startswith("late_messages"):  # after split_grace: what came later than its episode's close
+        if bag.name.startswith(LATE_BAG):  # after split_grace: what came later than its episode's close
             assert split_grace < 1 and custom_metadata(bag)["outcome"] == "late"
             continue
         cases = {s.case_id for s in ep.steps} | ({ep.report.case_id} if ep.report else set())
@@ -723,7 +723,7 @@ def test_the_demo_report_draws_the_episodes_bags_not_a_skipped_one_that_sorts_fi
     out, bags, _ = run
     folder = tmp_path / "bags"
     shutil.copytree(out, folder)
-    late = folder / "late_messages"  # a bag with no episode in it: bag_metrics skips it
+    late = folder / LATE_BAG  # a bag with no episode in it: bag_metrics skips it
     shutil.copytree(folder / bags[0].name, late)
     mcap = next(late.glob("*.mcap"))
     mcap.write_bytes(mcap.read_bytes()[: mcap.stat().st_size // 2])

@@ -18,6 +18,7 @@ from msg_adapters import topics as T  # noqa: E402
 from sg_dqn_nav.common.checkpoint import shipped_model  # noqa: E402
 from sg_dqn_nav.ros.bags import custom_metadata, find_bags, read_bag  # noqa: E402
 from sg_dqn_nav.ros.executables import NODE_EXECUTABLES, find_executable, package_prefix  # noqa: E402
+from sg_dqn_nav.ros.recorder_node import LATE_BAG  # noqa: E402
 from sg_dqn_nav.ros.testing import SpinTimeout, executor_with, ros_context, spin_until  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -103,7 +104,9 @@ def test_the_robot_demo_drives_a_unicycle_from_detections_with_stamped_commands(
     assert result.returncode == 0, result.stdout + result.stderr
     assert "unicycle robot (+-3.142 rad a step), people from detections, stamped commands" in result.stdout
     assert "social (episode means): min distance" in result.stdout
-    bags = find_bags(out / "bags")
+    # the episodes' bags (under load a command answering a terminal state can come after its bag closed: the
+    # recorder keeps it in the late bag, warned)
+    bags = [b for b in find_bags(out / "bags") if b.name != LATE_BAG]
     assert [custom_metadata(b)["case_id"] for b in bags] == ["0", "1"]
     with AnyReader([bags[0]]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}

@@ -71,6 +71,8 @@ from ..schema import require_positive
 from .params import declare_params_or_destroy, params_from
 from .spin import run_node
 
+LATE_BAG = "late_messages"
+"""The bag that holds what arrived after its episode's bag was closed (warned; never another episode's bag)."""
 CLOCKS_KEPT = 4096
 """/clock messages kept to file commands by (~17 min of sim time at 0.25 s; an episode waits at most split_grace)."""
 
@@ -486,7 +488,7 @@ class RecorderNode(Node):
                 self.get_logger().warn(f"{len(late)} message(s) came after their episode's bag was closed: "
                                        "written into the late_messages bag", throttle_duration_sec=5.0)
                 if self._late_bag is None:
-                    self._late_bag = BagWriter(self.output_dir, "late_messages", self.p.fast_bag_yaml)
+                    self._late_bag = BagWriter(self.output_dir, LATE_BAG, self.p.fast_bag_yaml)
                 self._write_batch(self._late_bag, sorted(late), written)
             for e in [episode] if episode is not None else self._episodes:
                 bound = e.writable_ns
