@@ -14,10 +14,13 @@ runs that shared the cores unevenly (one finishing early, others at another prio
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
+import sys
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sg_dqn_nav.tools.curves import read_train_log  # noqa: E402
 
 
 CLOCKS = {"wall": "wall_time_s", "cpu": "cpu_time_s"}
@@ -34,9 +37,7 @@ def read_run(folder: Path, clock: str = "wall") -> tuple[list[dict], dict[int, f
     log = folder / "train_log.csv"
     if not log.exists():  # an archive of an older run: its validation points without their times (shown as nan)
         return val, {}
-    with open(log, newline="") as f:
-        clocks = {int(row["episode"]): float(row[column]) if row.get(column) else math.nan for row in csv.DictReader(f)}
-    return val, clocks
+    return val, {int(row["episode"]): row.get(column, math.nan) for row in read_train_log(log)}
 
 
 def time_to_level(val: list[dict], wall: dict[int, float], level: float) -> tuple[int, float] | None:

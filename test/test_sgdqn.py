@@ -2,7 +2,6 @@
 checkpoints, and exact resume of training."""
 from __future__ import annotations
 
-import csv
 import copy
 import json
 import math
@@ -513,8 +512,7 @@ def test_training_writes_its_files_and_resumes_exactly(tmp_path: Path):
 
 
 def _log_column(out: Path, name: str) -> list[float]:
-    with open(out / "train_log.csv", newline="") as f:
-        return [float(row[name]) if row[name] else math.nan for row in csv.DictReader(f)]
+    return [row[name] for row in read_train_log(out / "train_log.csv")]
 
 
 def test_the_training_log_counts_cpu_time_across_a_resume(tmp_path: Path):
@@ -544,9 +542,7 @@ def test_the_training_log_counts_cpu_time_across_a_resume(tmp_path: Path):
     train(TrainConfig(**TINY), tmp_path / "old", resume=True, progress=False)
     old = _log_column(tmp_path / "old", "cpu_time_s")
     assert len(old) == 6 and all(math.isnan(v) for v in old)
-    rows = read_train_log(tmp_path / "old" / "train_log.csv")  # the empty cells of the older rows read as NaN
-    assert len(rows) == 6 and math.isnan(rows[0]["cpu_time_s"]) and rows[0]["wall_time_s"] > 0
-    assert _log_column(tmp_path / "old", "wall_time_s")[5] > 0
+    assert _log_column(tmp_path / "old", "wall_time_s")[0] > 0 and _log_column(tmp_path / "old", "wall_time_s")[5] > 0
 
 
 def test_resume_refuses_a_different_config(tmp_path: Path):

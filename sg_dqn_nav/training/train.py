@@ -424,15 +424,17 @@ class SeedGroupTrainer:
         t0 = time.perf_counter()
         cfg, sim_cfg, learner, episodes = self.cfg, self.sim_cfg, self.learner, self.episodes_done
         per_seed = validate_seeds(learner, sim_cfg, "val", list(range(cfg.val_cases)))
+        # the run's clocks at this point, one reading for every seed's logs, checkpoint and state
+        wall, cpu = self.wall_time(), self.cpu_time()
         for s, (run, records) in enumerate(zip(self.runs, per_seed)):
             metrics = compute_metrics(records, sim_cfg.time_limit, sim_cfg.time_step, cfg.gamma, sim_cfg.robot_v_pref)
             metrics.pop("run_time_ms")
             metrics["episode"] = episodes
-            # the run's clocks at this point: what time to a validation level is read from (benchmarks/time_to_level.py)
-            metrics["wall_time_s"], metrics["cpu_time_s"] = self.wall_time(), self.cpu_time()
+            # what time to a validation level is read from (benchmarks/time_to_level.py)
+            metrics["wall_time_s"], metrics["cpu_time_s"] = wall, cpu
             run.val_history.append(metrics)
             info = {"episodes": episodes, "seed": run.cfg.seed, "policy": cfg.policy, "val": metrics,
-                    "train_config": run.cfg.to_dict(), "wall_time_s": self.wall_time()}
+                    "train_config": run.cfg.to_dict(), "wall_time_s": wall}
             learner.save_seed_checkpoint(s, run.out / "last.pt", sim_cfg, info)
             # every validation point is kept (364 KB each): `sg-dqn-nav select` re-validates them on more cases
             shutil.copyfile(run.out / "last.pt", run.out / f"ckpt_{episodes}.pt")
@@ -445,7 +447,7 @@ class SeedGroupTrainer:
                 "format": TRAIN_STATE_FORMAT, "train_config": run.cfg.to_dict(), "learner": learner.seed_state(s),
                 "memory": self.memory.seed_state_dict(s), "sample_rng": run.sample_rng.get_state(),
                 "explore_rng": run.explore_rng.bit_generator.state, "episodes_done": episodes,
-                "best": run.best, "elapsed": info["wall_time_s"], "cpu_elapsed": self.cpu_time(),
+                "best": run.best, "elapsed": wall, "cpu_elapsed": cpu,
                 "history": run.history,
                 "val_history": run.val_history,
             }, tmp)
