@@ -70,8 +70,15 @@ def _cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         source = {"crowd_file": str(args.crowd)} if crowds is not None else {"phase": args.phase,
                                                                              "first_case": args.first_case}
+        train_config = None
+        if args.policy in LEARNED_POLICIES:  # what the tables name the row by (training.config.variant_label)
+            from .common.checkpoint import saved_train_config, shipped_model
+
+            train_config = saved_train_config(args.model if args.model is not None
+                                              else shipped_model(args.scenario, args.policy, cfg.robot_kinematics))
         payload = dict(metrics, policy=args.policy, scenario=args.scenario, **source, case_seeds=cfg.case_seeds,
                        model=None if args.model is None else str(args.model), seed=args.seed,
+                       robot_kinematics=cfg.robot_kinematics, train_config=train_config,
                        moved_scenes=args.moved_scenes, detections=args.detections,
                        episodes=[r.to_dict() for r in records])
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

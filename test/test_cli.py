@@ -42,6 +42,7 @@ def test_evaluate_prints_the_metrics_row_and_writes_json(two_runs):
     assert data["cases"] == 3
     assert data["success"] + data["collision"] + data["timeout"] == pytest.approx(1.0)
     assert data["run_time_ms"] > 0
+    assert data["train_config"] is None  # ORCA is not trained
     episodes = data["episodes"]
     assert [e["case_id"] for e in episodes] == [0, 1, 2]
     for e in episodes:

@@ -101,6 +101,11 @@ def test_evaluate_crowd_command(tmp_path):
     assert f"2 crowd(s) from {path}" in proc.stdout and "| sg_dqn" in proc.stdout
     data = json.loads(out.read_text())
     assert data["cases"] == 2 and data["crowd_file"] == str(path) and len(data["episodes"]) == 2
+    # the shipped model's training config, which the tables name the row by (a paper-trained SG-DQN: 'sg_dqn')
+    from sg_dqn_nav.training.config import variant_label
+
+    assert data["train_config"]["policy"] == "sg_dqn" and data["robot_kinematics"] == "holonomic"
+    assert variant_label("sg_dqn", data["train_config"]) == "sg_dqn"
 
 
 @pytest.mark.parametrize("content, message", [(None, "No such file"), ("humans: 3", "'humans' must be")])

@@ -195,12 +195,43 @@ def test_an_interrupted_group_resumes_exactly_inside_the_sweep(tmp_path):
 
 
 def _evaluate_json(path: Path, policy: str, scenario: str, success: float, nav_time: float, cases: int = 1000,
-                   first_case: int = 0) -> Path:
+                   first_case: int = 0, **extra) -> Path:
     metrics = dict(success=success, collision=1 - success, timeout=0.0, nav_time=nav_time, disc_rate=0.02,
                    avg_return=6.0, run_time_ms=2.0, cases=cases)
     path.write_text(json.dumps(dict(metrics, policy=policy, scenario=scenario, phase="test", first_case=first_case,
-                                    episodes=[])))
+                                    episodes=[], **extra)))
     return path
+
+
+def test_a_training_variant_or_another_robot_is_its_own_row_after_its_method(tmp_path):
+    """Result files name their model's training config (``evaluate --json``): seeds trained with the counterfactual
+    recipe, with another setting, or for a unicycle robot are not averaged into the paper's row of their method
+    (the same seed number in two rows is allowed); each row follows its method, its name says what differs."""
+    from sg_dqn_nav.training.config import TrainConfig
+
+    def config(**changes):
+        return TrainConfig(policy="sg_dqn", **changes).to_dict()
+
+    recipe = dict(counterfactual_actions=5, updates_per_episode=20, target_update_episodes=50)
+    files = [_evaluate_json(tmp_path / "paper17.json", "sg_dqn", "simple", 0.99, 10.6, seed=17,
+                            train_config=config(seed=17, val_interval=250)),  # bookkeeping is no variant
+             _evaluate_json(tmp_path / "paper27.json", "sg_dqn", "simple", 0.98, 10.8, seed=27),  # an older file
+             _evaluate_json(tmp_path / "cf17.json", "sg_dqn", "simple", 1.0, 10.2, seed=17,
+                            train_config=config(seed=17, **recipe)),
+             _evaluate_json(tmp_path / "cf27.json", "sg_dqn", "simple", 0.998, 10.4, seed=27,
+                            train_config=config(seed=27, **recipe)),
+             _evaluate_json(tmp_path / "tgt.json", "sg_dqn", "simple", 0.95, 11.0, seed=17,
+                            train_config=config(seed=17, target_update_episodes=50)),
+             _evaluate_json(tmp_path / "uni.json", "sg_dqn", "simple", 1.0, 10.65, seed=7, robot_kinematics="unicycle"),
+             _evaluate_json(tmp_path / "orca.json", "orca", "simple", 0.9, 12.5, train_config=None)]
+    proc = _cli("table", "--results", *map(str, files))
+    assert proc.returncode == 0, proc.stderr
+    rows = [line.split(" | ")[0].lstrip("| ") for line in proc.stdout.splitlines() if line.startswith("| ")]
+    assert rows[1:] == ["orca", "orca (paper)", "sg_dqn", "sg_dqn (paper)", "sg_dqn + counterfactual",
+                        "sg_dqn [target_update_episodes=50]", "sg_dqn unicycle"], rows
+    assert "| sg_dqn | 2 | 0.985 +- 0.007 |" in proc.stdout
+    assert "| sg_dqn + counterfactual | 2 | 0.999 +- 0.001 |" in proc.stdout
+    assert "| sg_dqn unicycle | 1 | 1.000 |" in proc.stdout
 
 
 def test_table_from_evaluate_json_files_gives_mean_and_std_over_them(tmp_path):
@@ -419,3 +450,25 @@ def test_an_archived_seed_from_before_an_added_setting_counts_with_that_settings
     config["train"]["value_input_frame"] = "reference"  # the old name of the setting
     config_path.write_text(json.dumps(config))
     assert archived_seed(dest, "sg_dqn", "simple", 7, {**asked, "input_frame": "reference"}, spec)["status"] == "done"
+
+
+def test_the_shipped_models_are_the_papers_training_except_the_unicycle_one():
+    """Every shipped model's saved training config, as the tables read it: the four methods' paper training (the
+    dueling DQN's depth 0 and the value methods' unused planner settings are theirs, not a change), and the unicycle
+    model named for its robot and its recipe."""
+    import torch
+
+    from sg_dqn_nav.training.config import training_changes, variant_label
+
+    models = sorted((REPO / "sg_dqn_nav" / "models").glob("*.pt"))
+    assert len([p for p in models if not p.stem.endswith("_unicycle")]) == 8  # 4 methods x 2 scenarios
+    for path in models:
+        saved = torch.load(path, map_location="cpu", weights_only=False)["train_info"]["train_config"]
+        policy = saved["policy"]
+        if path.stem.endswith("_unicycle"):
+            assert variant_label(policy, saved) == f"{policy} unicycle + counterfactual", path.name
+        else:
+            assert training_changes(saved) == {} and variant_label(policy, saved) == policy, path.name
+    # a setting no recipe covers is spelled out
+    saved = torch.load(models[0], map_location="cpu", weights_only=False)["train_info"]["train_config"]
+    assert variant_label(saved["policy"], dict(saved, learning_rate=1e-3)) == f"{saved['policy']} [learning_rate=0.001]"

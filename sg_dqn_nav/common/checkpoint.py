@@ -135,3 +135,11 @@ def checkpoint_policy(data: dict) -> str:
     """The policy a checkpoint's content was trained as: its ``policy`` entry (value baselines), else
     ``train_info.policy`` ('sg_dqn' for SG-DQN checkpoints older than that field)."""
     return data.get("policy") or (data.get("train_info") or {}).get("policy", "sg_dqn")
+
+
+def saved_train_config(path: str | Path) -> dict | None:
+    """The TrainConfig dict a learned policy's checkpoint (already checked by :func:`read_checkpoint`) was trained
+    with, as saved (``train_info.train_config``); None for a checkpoint that did not save one."""
+    data = torch.load(Path(path), map_location="cpu", weights_only=False)
+    config = (data.get("train_info") or {}).get("train_config") if isinstance(data, dict) else None
+    return config if isinstance(config, dict) else None

@@ -156,3 +156,49 @@ def config_differences(had: dict, want: dict, shared_only: bool = False) -> list
     only one side has is an option added or removed since that run); otherwise a missing key reads as None."""
     keys = had.keys() & want.keys() if shared_only else had.keys() | want.keys()
     return [f"{k} {had.get(k)!r} there, {want.get(k)!r} now" for k in sorted(keys) if had.get(k) != want.get(k)]
+
+
+#: Settings that say which run this is or how it was watched, not how it learned: they never make a variant.
+RUN_BOOKKEEPING = ("scenario", "seed", "policy", "episodes", "val_interval", "val_cases", "threads")
+#: Named training recipes (each a set of settings away from the paper's), for the tables' row names. 'counterfactual':
+#: issue 41's variant (docs/design.md, "counterfactual transitions"; README, faster training).
+TRAINING_RECIPES = {"counterfactual": {"counterfactual_actions": 5, "updates_per_episode": 20,
+                                       "target_update_episodes": 50}}
+
+
+def training_changes(saved: dict) -> dict:
+    """The settings of a saved TrainConfig dict (a checkpoint's ``train_info.train_config``) that differ from the
+    paper's training of its policy (today's defaults, the policy's fixed planning depth), bookkeeping
+    (:data:`RUN_BOOKKEEPING`) and settings this code no longer has left out: ``{name: saved value}``."""
+    saved = with_added_settings(saved)
+    policy = saved.get("policy", "sg_dqn")
+    row = method(policy)
+    paper = TrainConfig(policy=policy, **({} if row.planning_depth is None else
+                                          {"planning_depth": row.planning_depth})).to_dict()
+    if row.learns != "Q":  # a value network's one-step lookahead has no depth or width to set
+        for name in ("planning_depth", "planning_width"):
+            paper[name] = saved.get(name, paper[name])
+    return {k: v for k, v in saved.items()
+            if k in paper and k not in RUN_BOOKKEEPING and v != paper[k]}
+
+
+def variant_label(policy: str, saved: dict | None = None, robot_kinematics: str = "holonomic") -> str:
+    """A table row's name for a model of ``policy`` trained with the saved config ``saved``: the policy, then
+    'unicycle' (and its rotation limit unless +-pi), then each named recipe it follows (:data:`TRAINING_RECIPES`,
+    '+ counterfactual'), then any other setting that differs from the paper's as ``[name=value, ...]``; e.g.
+    'sg_dqn', 'sg_dqn unicycle + counterfactual', 'sg_dqn [target_update_episodes=50]'. Without ``saved`` (an
+    older result file), the policy and the robot only."""
+    changes = training_changes(saved) if saved is not None else {"robot_kinematics": robot_kinematics}
+    name = policy
+    if changes.pop("robot_kinematics", "holonomic") == "unicycle":
+        rotation = changes.pop("rotation_constraint", math.pi)
+        name += " unicycle" + ("" if math.isclose(rotation, math.pi) else f" +-{rotation:.3f} rad")
+    changes.pop("rotation_constraint", None)  # only a unicycle turns within a limit
+    for recipe, settings in TRAINING_RECIPES.items():
+        if all(changes.get(k) == v for k, v in settings.items()):
+            name += f" + {recipe}"
+            for k in settings:
+                del changes[k]
+    if changes:
+        name += " [" + ", ".join(f"{k}={v}" for k, v in sorted(changes.items())) + "]"
+    return name

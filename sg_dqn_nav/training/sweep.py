@@ -26,7 +26,7 @@ from typing import Any
 from crowd_sim_node.config import SCENARIOS
 
 from ..common.registry import LEARNED_POLICIES, TABLE_POLICIES
-from .config import config_differences, with_added_settings
+from .config import config_differences, variant_label, with_added_settings
 
 MANIFEST_FORMAT = "sg_dqn_nav/sweep-1"
 ARCHIVED_MANIFEST = "sweep_manifest.json"
@@ -399,14 +399,20 @@ def seed_rows(manifest: dict, scenario: str) -> list[tuple[str, int | None, str 
 
 
 def manifest_from_results(paths: list[str | Path]) -> dict:
-    """A manifest, for :func:`sweep_rows`, of ``sg-dqn-nav evaluate --json`` files (one per seed's model).
+    """A manifest, for :func:`sweep_rows`, of ``sg-dqn-nav evaluate --json`` files (one per seed's model), one row
+    per method and training variant (its ``policy`` is :func:`~sg_dqn_nav.training.config.variant_label`'s name:
+    a counterfactual-trained or a unicycle seed is not averaged with the paper's training of the same method).
 
     Raises ValueError for a file that is not such an output or files that did not cover the same test cases."""
     runs, cases = {}, set()
     for i, path in enumerate(paths):
         try:
             data = json.loads(Path(path).read_text())
-            key = (data["policy"], data["scenario"])
+            # a row per method *and* training variant / robot: a counterfactual or unicycle seed is not the paper's
+            policy, saved = data["policy"], data.get("train_config")  # data["..."]: a TypeError if not an object
+            name = variant_label(policy, saved if isinstance(saved, dict) else None,
+                                 data.get("robot_kinematics") or "holonomic")
+            key = (name, data["scenario"])
             metrics = {k: float(data[k]) for k in METRICS}
             cases.add((data.get("phase"), data["first_case"], int(data["cases"]), data.get("case_seeds", "ours")))
             seed = None if data.get("seed") is None else int(data["seed"])  # a sweep's or an archived result
@@ -459,8 +465,13 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
     if len(counts) > 1:
         raise ValueError("the sources cover different test cases: " + "; ".join(
             f"0..{n - 1} ({seeds} case seeds) in {', '.join(names)}" for (n, seeds), names in sorted(counts.items())))
-    # Rows in the paper's order, whatever order the sources came in.
-    policies.sort(key=lambda p: TABLE_POLICIES.index(p) if p in TABLE_POLICIES else len(TABLE_POLICIES))
+    # Rows in the paper's order, whatever order the sources came in; a method's variants right after it
+    # (a row name is the method, then its variant: training.config.variant_label).
+    def row_order(name: str) -> tuple[int, bool, str]:
+        base = name.split(" ")[0]
+        return TABLE_POLICIES.index(base) if base in TABLE_POLICIES else len(TABLE_POLICIES), name != base, name
+
+    policies.sort(key=row_order)
     scenarios.sort(key=lambda s: SCENARIOS.index(s) if s in SCENARIOS else len(SCENARIOS))  # Table I, then II
     count, case_seeds = next(iter(counts))
     return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count, "case_seeds": case_seeds},
