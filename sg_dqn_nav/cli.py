@@ -310,6 +310,14 @@ def _cmd_select(args: argparse.Namespace) -> int:
         Path(args.copy_to).parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(winner.path, args.copy_to)
         print(f"copied to {args.copy_to}")
+    if args.json:
+        # what an archived seed's test_metrics.json records of its selection (selected_episode, val)
+        brief = {"run": str(args.run), "val_cases": args.val_cases, "top": args.top, "min_episode": args.min_episode,
+                 "selected": str(winner.path), "selected_episode": winner.episode, "val": winner.val,
+                 "candidates": [{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates]}
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps(brief, indent=1))
+        print(f"wrote {args.json}")
     return 0
 
 
@@ -565,6 +573,8 @@ def _add_select_parser(sub) -> None:
                    help="re-validate this many checkpoints, the best by their 100-case validation (default 8)")
     p.add_argument("--min-episode", type=_non_negative_int, default=0, help="ignore earlier checkpoints")
     p.add_argument("--copy-to", default=None, help="copy the selected checkpoint here")
+    p.add_argument("--json", type=Path, default=None,
+                   help="write the selection here (the chosen episode and its validation, every candidate's)")
     p.add_argument("--threads", type=_positive_int, default=1, help="torch intra-op threads (default 1)")
     p.set_defaults(func=_cmd_select)
 

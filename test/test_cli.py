@@ -92,12 +92,19 @@ def test_select_revalidates_the_checkpoints_of_a_run_and_copies_the_winner(tmp_p
                 "--set", "batch_size=8", "--set", "updates_per_episode=2", "--set", "replay_capacity=200",
                 "--set", "parallel_envs=1", "--no-progress")
     assert proc.returncode == 0, proc.stderr
-    proc = _cli("select", str(run), "--val-cases", "3", "--top", "2", "--copy-to", str(tmp_path / "chosen.pt"))
+    proc = _cli("select", str(run), "--val-cases", "3", "--top", "2", "--copy-to", str(tmp_path / "chosen.pt"),
+                "--json", str(tmp_path / "select.json"))
     assert proc.returncode == 0, proc.stderr
     assert "re-validated on validation cases 0..2" in proc.stdout
     assert proc.stdout.count("| episode ") == 2
     chosen = proc.stdout.split("selected: ")[1].split(" (episode")[0]
     assert (tmp_path / "chosen.pt").read_bytes() == Path(chosen).read_bytes()
+    brief = json.loads((tmp_path / "select.json").read_text())
+    assert brief["selected"] == chosen and chosen.endswith(f"ckpt_{brief['selected_episode']}.pt")
+    assert [c["episode"] for c in brief["candidates"]] == sorted(c["episode"] for c in brief["candidates"])
+    best = max(brief["candidates"], key=lambda c: (c["val"]["success"], c["val"]["avg_return"], c["episode"]))
+    assert brief["selected_episode"] == best["episode"] and brief["val"] == best["val"]
+    assert brief["val"]["cases"] == 3
     empty = _cli("select", str(tmp_path / "nothing"))
     assert empty.returncode != 0 and "Traceback" not in empty.stderr
     assert "holds no ckpt_<episode>.pt" in empty.stderr and "group" not in empty.stderr
