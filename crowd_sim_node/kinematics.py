@@ -13,6 +13,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from .reward import _xp
 
 MOVING_SPEED = 1e-9
@@ -22,6 +24,13 @@ MOVING_SPEED = 1e-9
 def wrap_angle(angle):
     """Angles wrapped to [-pi, pi)."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def rotate_xy(points, angle: float) -> np.ndarray:
+    """Points or vectors (..., 2) turned counter-clockwise by ``angle`` rad (float64)."""
+    c, s = math.cos(angle), math.sin(angle)
+    p = np.asarray(points, dtype=np.float64)
+    return np.stack([c * p[..., 0] - s * p[..., 1], s * p[..., 0] + c * p[..., 1]], axis=-1)
 
 
 def unicycle_step(velocity, theta, rotation_constraint: float):

@@ -7,31 +7,27 @@ frame, ``robot_xy + R(robot_yaw) (mount_xy + R(mount_yaw) p)``.
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from geometry_msgs.msg import Pose, PoseArray
 
+from crowd_sim_node.kinematics import rotate_xy
+
 from .stamps import ns_to_time
-
-
-def _rot(points: np.ndarray, angle: float) -> np.ndarray:
-    c, s = math.cos(angle), math.sin(angle)
-    return points @ np.array([[c, s], [-s, c]])
 
 
 def sensor_to_world(points, robot_xy, robot_yaw: float, mount=(0.0, 0.0, 0.0)) -> np.ndarray:
     """(M, 2) positions in the sensor frame -> the world frame, m."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    in_body = np.asarray(mount[:2], dtype=np.float64) + _rot(p, mount[2])
-    return np.asarray(robot_xy, dtype=np.float64) + _rot(in_body, robot_yaw)
+    in_body = np.asarray(mount[:2], dtype=np.float64) + rotate_xy(p, mount[2])
+    return np.asarray(robot_xy, dtype=np.float64) + rotate_xy(in_body, robot_yaw)
 
 
 def world_to_sensor(points, robot_xy, robot_yaw: float, mount=(0.0, 0.0, 0.0)) -> np.ndarray:
     """The inverse of :func:`sensor_to_world`."""
     p = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    in_body = _rot(p - np.asarray(robot_xy, dtype=np.float64), -robot_yaw)
-    return _rot(in_body - np.asarray(mount[:2], dtype=np.float64), -mount[2])
+    in_body = rotate_xy(p - np.asarray(robot_xy, dtype=np.float64), -robot_yaw)
+    return rotate_xy(in_body - np.asarray(mount[:2], dtype=np.float64), -mount[2])
 
 
 def detections_to_pose_array(points, stamp_ns: int, frame_id: str) -> PoseArray:

@@ -19,6 +19,8 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry
 
+from crowd_sim_node.kinematics import rotate_xy, wrap_angle
+
 from .stamps import ns_to_time
 
 WORLD_FRAMES = ("map", "odom")
@@ -53,12 +55,8 @@ def quaternion_to_yaw(q) -> float:
 
 
 def _rotate(vx: float, vy: float, angle: float) -> tuple[float, float]:
-    c, s = math.cos(angle), math.sin(angle)
-    return c * vx - s * vy, s * vx + c * vy
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2 * math.pi) - math.pi
+    x, y = rotate_xy((vx, vy), angle)
+    return float(x), float(y)
 
 
 def velocity_to_twist(velocity, yaw: float, turn_period: float | None = None) -> Twist:
@@ -79,7 +77,7 @@ def velocity_to_twist(velocity, yaw: float, turn_period: float | None = None) ->
     speed = math.hypot(float(v[0]), float(v[1]))
     if speed > 0.0:
         twist.linear.x = speed
-        twist.angular.z = _wrap(math.atan2(float(v[1]), float(v[0])) - yaw) / turn_period
+        twist.angular.z = wrap_angle(math.atan2(float(v[1]), float(v[0])) - yaw) / turn_period
     return twist
 
 
