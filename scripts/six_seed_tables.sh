@@ -22,5 +22,7 @@ files=(
   "$R"/sg_dqn_complex_seeds47-57_2026-12-18/seed_*/test_metrics.json
   "$R"/lm_sarl_complex_seed7_2026-12-18/test_metrics.json
   "$R"/sweep_*/*/seed_*/test_metrics.json
+  # issue 41's variant (its own row, "sg_dqn + counterfactual": target copy every 50, K = 5, 20 updates)
+  "$R"/sg_dqn_counterfactual_simple_2026-12-25/seed_*/test_metrics.json
 )
 sg-dqn-nav table --results "${files[@]}" "$@"
