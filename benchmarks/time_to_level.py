@@ -72,14 +72,23 @@ def main() -> None:
     p.add_argument("--curves", action="store_true",
                    help="also print every validation point: each run's success / nav. time, episodes as rows")
     p.add_argument("--plot", type=Path, help="write validation success and navigation time against wall time here")
+    p.add_argument("--every", type=int, default=None, metavar="EPISODES",
+                   help="read only the validation points at multiples of this (e.g. 500, the interval of runs that "
+                        "validated less often: the measure depends on it)")
     args = p.parse_args()
     groups = {}
     for name, *folders in args.group:
         if not folders:
             raise SystemExit(f"--group {name}: give its run folders")
-        groups[name] = {folder: read_run(Path(folder), args.clock) for folder in folders}
+        groups[name] = {}
+        for folder in folders:
+            val, clock = read_run(Path(folder), args.clock)
+            if args.every:
+                val = [v for v in val if int(v["episode"]) % args.every == 0]
+            groups[name][folder] = (val, clock)
     print(f"| group | run | episodes reached | reached {args.level} at episode | {args.clock} time (min) |")
     print("|---|---|---|---|---|")
+    means = {}
     for name, runs in groups.items():
         reached = []
         for folder, (val, wall) in runs.items():
@@ -89,8 +98,12 @@ def main() -> None:
             cell = f"{hit[0]} | {hit[1] / 60:.1f}" if hit else "not yet | -"
             print(f"| {name} | {folder} | {last} | {cell} |")
         if all(reached):
-            print(f"| {name} | mean | | {sum(h[0] for h in reached) / len(reached):.0f} | "
-                  f"{sum(h[1] for h in reached) / len(reached) / 60:.1f} |")
+            means[name] = (sum(h[0] for h in reached) / len(reached), sum(h[1] for h in reached) / len(reached))
+            print(f"| {name} | mean | | {means[name][0]:.0f} | {means[name][1] / 60:.1f} |")
+    first = next(iter(groups))
+    for name in list(means)[1:] if first in means else []:
+        print(f"\n{first} / {name}: {means[first][0] / means[name][0]:.2f}x the episodes, "
+              f"{means[first][1] / means[name][1]:.2f}x the {args.clock} time")
     if args.curves:
         print_curves(groups)
     if args.plot:
