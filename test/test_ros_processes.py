@@ -392,7 +392,10 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
     publishers held 50 states (now RECORD_DEPTH) and the recorder's drain stopped at its timer.)"""
     with ros_context() as (_, domain):
         env = _env(domain)
-        recorder, recorder_lines = _start_recorder(tmp_path, env)
+        # split_grace long: a bag closes when its episode is complete (the claim under test), not because the burst
+        # after the freeze took the default 5 s of wall clock to drain (CI once, under load, filed a message into
+        # late_messages; what it was is printed below if it happens again)
+        recorder, recorder_lines = _start_recorder(tmp_path, env, "split_grace:=30.0")
         planner = _start_orca_planner(env)
         sim, sim_lines = _start_collecting([str(find_executable("crowd_sim")), "--ros-args", "-p", "lockstep:=true",
                                             "-p", "wait_for_subscribers:=2", "-p", "episodes:=3"], env)
@@ -417,6 +420,8 @@ def test_the_simulator_waits_for_a_lagging_recorder_before_it_exits(tmp_path):
         finally:
             _interrupt_all(sim, planner, recorder)
     assert any("every subscriber acknowledged" in line for line in sim_lines), "".join(sim_lines)
+    late = tmp_path / LATE_BAG
+    assert not late.exists(), (read_bag(late, trajectory=False).counts, "".join(recorder_lines))
     bags = find_bags(tmp_path)
     assert [custom_metadata(b)["case_id"] for b in bags] == ["0", "1", "2"], "".join(recorder_lines)
     for bag in bags:
