@@ -32,8 +32,8 @@ def read_run(folder: Path, clock: str = "wall") -> tuple[list[dict], dict[int, f
     its ``train_log.csv`` (NaN where it has none: CPU time was not logged before)."""
     val = json.loads((folder / "val_log.json").read_text())
     column = CLOCKS[clock]
-    if all(column in v for v in val):
-        return val, {int(v["episode"]): float(v[column]) for v in val}
+    if any(column in v for v in val):  # (an archive's episode-0 entry may have none: no training row before it)
+        return val, {int(v["episode"]): float(v[column]) for v in val if column in v}
     log = folder / "train_log.csv"
     if not log.exists():  # an archive of an older run: its validation points without their times (shown as nan)
         return val, {}
