@@ -7,7 +7,6 @@ frame, ``robot_xy + R(robot_yaw) (mount_xy + R(mount_yaw) p)``.
 """
 from __future__ import annotations
 
-
 import numpy as np
 from geometry_msgs.msg import Pose, PoseArray
 
