@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from sg_dqn_nav.tools.curves import read_train_log, training_curve, write_training_curve  # noqa: E402
+from sg_dqn_nav.training.sweep import archive_seed  # noqa: E402
 
 
 def main() -> int:
@@ -37,19 +36,10 @@ def main() -> int:
         raise SystemExit(f"{args.select} selected {chosen}, which is not a checkpoint of {args.run}")
     if result.get("phase") != "test" or result.get("first_case") != 0:
         raise SystemExit(f"{args.test} is not a test-case evaluation from case 0")
-    args.dest.mkdir(parents=True, exist_ok=True)
-    for name in ("config.json", "val_log.json", "training_curves.png"):
-        if (args.run / name).exists():
-            shutil.copy2(args.run / name, args.dest / name)
-    write_training_curve(args.dest / "train_curve.csv", training_curve(read_train_log(args.run / "train_log.csv")))
-    for stale in args.dest.glob("selected_ckpt_*.pt"):
-        stale.unlink()
-    shutil.copy2(chosen, args.dest / f"selected_{chosen.name}")
-    result.pop("episodes", None)
-    result.update(archived_model=f"selected_{chosen.name}", selected_episode=selection["selected_episode"],
-                  val=selection["val"], selection={k: selection[k] for k in ("val_cases", "top", "min_episode")},
+    result.update(selected_episode=selection["selected_episode"], val=selection["val"],
+                  selection={k: selection[k] for k in ("val_cases", "top", "min_episode")},
                   trained_with=args.trained_with)
-    (args.dest / "test_metrics.json").write_text(json.dumps(result, indent=1))
+    archive_seed(args.run, chosen, result, args.dest)
     print(f"archived {args.run} (episode {selection['selected_episode']}) in {args.dest}")
     return 0
 

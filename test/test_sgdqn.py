@@ -542,7 +542,8 @@ def test_the_training_log_counts_cpu_time_across_a_resume(tmp_path: Path):
     train(TrainConfig(**TINY), tmp_path / "old", resume=True, progress=False)
     old = _log_column(tmp_path / "old", "cpu_time_s")
     assert len(old) == 6 and all(math.isnan(v) for v in old)
-    assert _log_column(tmp_path / "old", "wall_time_s")[0] > 0 and _log_column(tmp_path / "old", "wall_time_s")[5] > 0
+    wall = _log_column(tmp_path / "old", "wall_time_s")
+    assert wall[0] > 0 and wall[5] > 0
 
 
 def test_resume_refuses_a_different_config(tmp_path: Path):

@@ -478,6 +478,31 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
             "runs": runs}
 
 
+def archive_seed(src: Path, model: Path, result: dict, target: Path) -> Path:
+    """Copy what later work needs of one seed's training folder ``src`` into ``target``: config.json, val_log.json,
+    training_curves.png, ``train_curve.csv`` (the 100-episode means of its train_log.csv every 100 episodes,
+    ``sg_dqn_nav.tools.curves``), the selected checkpoint ``model`` as ``selected_<name>`` (an earlier archive's
+    choice removed) and ``result`` (an ``evaluate --json`` layout) as test_metrics.json, without per-episode records
+    and with ``archived_model``. Used by :func:`archive_sweep` and ``scripts/archive_train_seed.py``."""
+    import shutil
+
+    from ..tools.curves import read_train_log, training_curve, write_training_curve
+
+    target.mkdir(parents=True, exist_ok=True)
+    for name in ("config.json", "val_log.json", "training_curves.png"):
+        if (src / name).exists():
+            shutil.copy2(src / name, target / name)
+    if (src / "train_log.csv").exists():  # the full log is ~1.3 MB a seed: its Fig. 4 means instead
+        write_training_curve(target / "train_curve.csv", training_curve(read_train_log(src / "train_log.csv")))
+    for stale in target.glob("selected_ckpt_*.pt"):  # an earlier archive's choice, if the seed was re-selected
+        stale.unlink()
+    shutil.copy2(model, target / f"selected_{model.name}")
+    result = {k: v for k, v in result.items() if k != "episodes"}
+    result["archived_model"] = f"selected_{model.name}"
+    (target / "test_metrics.json").write_text(json.dumps(result, indent=1))
+    return target
+
+
 def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     """Copy what later work needs of a sweep's evaluated seeds into ``dest/<policy>_<scenario>/seed_<N>/``:
     config.json, val_log.json, training_curves.png, ``train_curve.csv`` (the 100-episode means of its
@@ -488,8 +513,6 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
     again when more seeds are done). Seeds the sweep counted as done from an earlier archive (``--archived``) are
     left where they are."""
     import shutil
-
-    from ..tools.curves import read_train_log, training_curve, write_training_curve
 
     folder, dest = Path(folder), Path(dest)
     manifest = load_manifest(folder)
@@ -507,21 +530,10 @@ def archive_sweep(folder: str | Path, dest: str | Path) -> list[Path]:
             raise FileNotFoundError(f"{model}: the selected checkpoint of {run['policy']}/{run['scenario']} seed "
                                     f"{run['seed']} is missing")
         target = dest / f"{run['policy']}_{run['scenario']}" / f"seed_{run['seed']}"
-        target.mkdir(parents=True, exist_ok=True)
-        for name in ("config.json", "val_log.json", "training_curves.png"):
-            if (src / name).exists():
-                shutil.copy2(src / name, target / name)
-        if (src / "train_log.csv").exists():  # the full log is ~1.3 MB a seed: its Fig. 4 means instead
-            write_training_curve(target / "train_curve.csv", training_curve(read_train_log(src / "train_log.csv")))
-        for stale in target.glob("selected_ckpt_*.pt"):  # an earlier archive's choice, if the seed was re-selected
-            stale.unlink()
-        shutil.copy2(model, target / f"selected_{model.name}")
-        result["archived_model"] = f"selected_{model.name}"
         # the seed's own record, kept beyond this manifest (which a later sweep with other seeds per group rewrites)
         result["trained_with_seeds"] = run.get("trained_with_seeds")
         result["train_wall_time_s"] = run.get("train_wall_time_s")
-        (target / "test_metrics.json").write_text(json.dumps(result, indent=1))
-        written.append(target)
+        written.append(archive_seed(src, model, result, target))
     shutil.copy2(folder / "manifest.json", dest / ARCHIVED_MANIFEST)
     return written
 
