@@ -68,10 +68,15 @@ def test_rerunning_the_sweep_does_no_training(tiny_sweep):
     out, first = tiny_sweep
     assert first.returncode == 0
     states = {p: p.stat().st_mtime for p in out.rglob("train_state.pt")}
+    before = json.loads((out / "manifest.json").read_text())["runs"]
     again = _sweep(out)
     assert again.returncode == 0, again.stderr[-3000:]
     assert "trained sg_dqn/simple seeds [7, 17]" in again.stdout and "(already done)" in again.stdout
     assert {p: p.stat().st_mtime for p in out.rglob("train_state.pt")} == states  # nothing retrained
+    # a skipped evaluation reports the same test metrics as the fresh one did, the social metrics included
+    after = json.loads((out / "manifest.json").read_text())["runs"]
+    assert all("social" in run["test_metrics"] for run in before.values())
+    assert {k: run["test_metrics"] for k, run in after.items()} == {k: run["test_metrics"] for k, run in before.items()}
 
 
 def test_seeds_per_group_trains_each_chunk_as_its_own_task_and_resumes(tmp_path):

@@ -169,7 +169,7 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
                   candidates=[{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates],
                   spec=want, wall_time_s=time.perf_counter() - t0)
     write_json_atomic(result_path, result)
-    return {"skipped": False, "test": metrics, **result}
+    return {"skipped": False, "test": _metrics_of(result), **result}
 
 
 def read_seed_result(path: str | Path) -> dict:
@@ -219,7 +219,10 @@ def archived_seed(archived: Path, policy: str, scenario: str, seed: int, train_c
 
 
 def _metrics_of(result: dict) -> dict:
-    return {k: result[k] for k in (*METRICS, "cases")}
+    """A seed's test metrics as the manifest keeps them, the same whether the seed was evaluated now, skipped as
+    already evaluated, or taken from an archive: the table's metrics, the case count and the social metrics (for
+    results that have them)."""
+    return {k: result[k] for k in (*METRICS, "cases", "social") if k in result}
 
 
 # ------------------------------------------------------------------------------------------ driver
