@@ -239,6 +239,30 @@ def test_a_training_variant_or_another_robot_is_its_own_row_after_its_method(tmp
     assert "| sg_dqn unicycle | 1 | 1.000 |" in proc.stdout
 
 
+def test_a_sweep_trained_with_overrides_is_its_own_row_beside_the_papers():
+    """A sweep manifest keeps each run's train_config: runs trained with other settings than the paper's (a sweep
+    given ``--set``) make their own row, in the mean table and the per-seed table, not the paper's."""
+    from sg_dqn_nav.training.config import TrainConfig
+    from sg_dqn_nav.training.sweep import seed_rows, sweep_rows
+
+    def run(seed, success, **changes):
+        metrics = dict(success=success, collision=1 - success, timeout=0.0, nav_time=10.5, disc_rate=0.02,
+                       avg_return=6.0, run_time_ms=2.0, cases=1000)
+        return {"policy": "sg_dqn", "scenario": "simple", "seed": seed, "model": f"/x/seed_{seed}/best.pt",
+                "train_config": TrainConfig(policy="sg_dqn", seed=seed, episodes=2, **changes).to_dict(),
+                "test_metrics": metrics}
+
+    manifest = {"spec": {"policies": ["sg_dqn"], "scenarios": ["simple"], "test_cases": 1000},
+                "runs": {"a": run(7, 1.0, learning_rate=1e-3), "b": run(7, 0.98), "c": run(17, 0.96),
+                         "d": run(17, 0.99, learning_rate=1e-3)}}
+    rows = {name: (mean["success"], n) for name, mean, _, n in sweep_rows(manifest, "simple")}
+    assert list(rows) == ["sg_dqn", "sg_dqn [learning_rate=0.001]"]
+    assert rows["sg_dqn"] == (pytest.approx(0.97), 2) and rows["sg_dqn [learning_rate=0.001]"] == (
+        pytest.approx(0.995), 2)
+    assert [(name, seed) for name, seed, *_ in seed_rows(manifest, "simple")] == [
+        ("sg_dqn", 7), ("sg_dqn", 17), ("sg_dqn [learning_rate=0.001]", 7), ("sg_dqn [learning_rate=0.001]", 17)]
+
+
 def test_table_from_evaluate_json_files_gives_mean_and_std_over_them(tmp_path):
     """Seeds trained outside a sweep: one `evaluate --json` per seed's model -> the same table."""
     files = [_evaluate_json(tmp_path / f"s{i}.json", "sg_dqn", "simple", success, nav)

@@ -370,34 +370,50 @@ def run_sweep(spec: SweepSpec, out: str | Path, scheduler: str | None = None, wo
 METRICS = ("success", "collision", "timeout", "nav_time", "disc_rate", "avg_return", "run_time_ms")
 
 
-def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int]]:
-    """Per policy of ``scenario``: (name, mean per metric, std per metric, number of seeds evaluated)."""
-    import numpy as np
+def row_name(run: dict) -> str:
+    """The table row a manifest run counts in: its method and training variant
+    (:func:`~sg_dqn_nav.training.config.variant_label`), so a sweep trained with ``--set`` overrides is not
+    averaged into the paper's row. A run without a saved ``train_config`` (a :func:`manifest_from_results` run,
+    already named by its variant) keeps its ``policy``."""
+    saved = run.get("train_config")
+    return variant_label(run["policy"], saved) if isinstance(saved, dict) else run["policy"]
 
-    rows = []
+
+def _runs_by_row(manifest: dict, scenario: str) -> dict[str, list[dict]]:
+    """The evaluated runs of ``scenario`` by row name: each of the manifest's policies in order, its own row
+    first, then its variants by name."""
+    rows: dict[str, list[dict]] = {}
     for policy in manifest["spec"]["policies"]:
         runs = [r for r in manifest["runs"].values()
                 if r["policy"] == policy and r["scenario"] == scenario and r.get("test_metrics")]
-        if not runs:
-            continue
+        for name in sorted({row_name(r) for r in runs}, key=lambda name: (name != policy, name)):
+            rows[name] = [r for r in runs if row_name(r) == name]
+    return rows
+
+
+def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int]]:
+    """Per row of ``scenario`` (method and training variant, :func:`row_name`): (name, mean per metric, std per
+    metric, number of seeds evaluated)."""
+    import numpy as np
+
+    rows = []
+    for name, runs in _runs_by_row(manifest, scenario).items():
         values = {k: np.array([r["test_metrics"][k] for r in runs], dtype=float) for k in METRICS}
-        rows.append((policy, {k: float(v.mean()) for k, v in values.items()},
+        rows.append((name, {k: float(v.mean()) for k, v in values.items()},
                      {k: float(v.std(ddof=1)) if len(v) > 1 else float("nan") for k, v in values.items()}, len(runs)))
     return rows
 
 
 def seed_rows(manifest: dict, scenario: str) -> list[tuple[str, int | None, str | None, dict | None, dict]]:
-    """Every evaluated run of ``scenario``: (policy, seed or None, model file name or None, the selection's
-    validation metrics or None, test metrics), by policy (the manifest's order) and seed. The validation metrics
+    """Every evaluated run of ``scenario``: (row name, seed or None, model file name or None, the selection's
+    validation metrics or None, test metrics), by row (as :func:`sweep_rows`) and seed. The validation metrics
     (cases 0..999, what chose the checkpoint) are what the shipped-model rule compares across seeds."""
     rows = []
-    for policy in manifest["spec"]["policies"]:
-        runs = [r for r in manifest["runs"].values()
-                if r["policy"] == policy and r["scenario"] == scenario and r.get("test_metrics")]
+    for name, runs in _runs_by_row(manifest, scenario).items():
         for r in sorted(runs, key=lambda r: (r.get("seed") is None, r.get("seed") or 0)):
             model = Path(str(r["model"]).split(" ")[0]).name if r.get("model") else None
             val = r.get("val") if isinstance(r.get("val"), dict) else None
-            rows.append((policy, r.get("seed"), model, val, r["test_metrics"]))
+            rows.append((name, r.get("seed"), model, val, r["test_metrics"]))
     return rows
 
 
