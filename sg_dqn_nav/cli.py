@@ -104,14 +104,19 @@ def _print_seed_tables(manifest: dict, scenarios: list[str], source: str, per_se
               f"seeds ({source})")
         print("| Method | seeds | " + " | ".join(c[0] for c in cols) + " |")
         print("|" + "---|" * (len(cols) + 2))
+        names = {name for name, *_ in rows}
         for name, mean, std, n in rows:
             cells = [f"{mean[k]:.{d}f} +- {std[k]:.{d}f}" if std[k] == std[k] else f"{mean[k]:.{d}f}"
                      for _, k, d in cols]
             print(f"| {name} | {n} | " + " | ".join(cells) + " |")
-            paper = PAPER_ROWS[scenario].get(name)
-            if paper:
+            # the paper's row after the method's own row, or after its first variant's when it has no own row
+            method_name = name.split(" ")[0]
+            paper = PAPER_ROWS[scenario].get(method_name)
+            if paper and (name == method_name or method_name not in names):
+                names.add(method_name)  # once
                 paper_cells = [f"{paper[k]:.{d}f}" if k in paper else "-" for _, k, d in cols]
-                print(f"| {name} (paper) | {6 if name in LEARNED_POLICIES else 1} | " + " | ".join(paper_cells) + " |")
+                print(f"| {method_name} (paper) | {6 if method_name in LEARNED_POLICIES else 1} | "
+                      + " | ".join(paper_cells) + " |")
         if not rows:
             print("(no evaluated seed yet)")
         if per_seed and rows:

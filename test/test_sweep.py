@@ -13,6 +13,9 @@ import pytest
 REPO = Path(__file__).resolve().parents[1]
 TINY = ["--set", "val_interval=2", "--set", "val_cases=2", "--set", "batch_size=16", "--set", "updates_per_episode=2",
         "--set", "parallel_envs=2", "--set", "replay_capacity=500", "--set", "target_update_episodes=2"]
+#: The tables' row of a sweep trained with TINY: not the paper's training, so not the paper's row (val_* is bookkeeping)
+TINY_ROW = ("sg_dqn [batch_size=16, parallel_envs=2, replay_capacity=500, target_update_episodes=2, "
+            "updates_per_episode=2]")
 
 
 def _cli(*args, timeout=600):
@@ -48,7 +51,7 @@ def test_a_tiny_sweep_trains_evaluates_and_writes_the_manifest(tiny_sweep):
     lines = proc.stdout.splitlines()
     assert sum(line.startswith("trained sg_dqn/simple") for line in lines) == 1
     assert sum(line.startswith("evaluated sg_dqn/simple seed") for line in lines) == 2
-    assert any(line.startswith("| sg_dqn | 2 |") and "+-" in line for line in lines)
+    assert any(line.startswith(f"| {TINY_ROW} | 2 |") and "+-" in line for line in lines)
 
 
 def test_a_worker_with_dasks_malloc_setting_is_named_in_the_log(tiny_sweep, monkeypatch):
@@ -318,7 +321,7 @@ def test_a_sweeps_seed_results_read_as_result_files_and_merge_with_others(tiny_s
     per_seed = _cli("table", "--sweep", str(out), "--results", str(orca), "--per-seed")
     assert per_seed.returncode == 0, per_seed.stderr
     seed_lines = per_seed.stdout.split("simple scenario, each seed")[1].splitlines()
-    sg_lines = [line.split(" | ") for line in seed_lines if line.startswith("| sg_dqn |")]
+    sg_lines = [line.split(" | ") for line in seed_lines if line.startswith(f"| {TINY_ROW} |")]
     assert [cells[1] for cells in sg_lines] == ["7", "17"]
     for cells in sg_lines:  # the validation score that chose the seed's checkpoint, from its result file
         seed_file = json.loads((out / "sg_dqn_simple" / f"seed_{cells[1]}" / "test_metrics.json").read_text())
@@ -439,7 +442,7 @@ def test_a_sweep_on_a_new_machine_takes_its_archived_seeds_and_trains_only_the_r
     assert [runs[f"sg_dqn/simple/{seed}"]["trained_with_seeds"] for seed in (7, 17, 27)] == [[7, 17], [7, 17], [27]]
     assert runs["sg_dqn/simple/7"]["train_wall_time_s"] == old_runs["sg_dqn/simple/7"]["train_wall_time_s"] > 0
     assert runs["sg_dqn/simple/7"]["eval_wall_time_s"] == old_runs["sg_dqn/simple/7"]["eval_wall_time_s"] > 0
-    assert any(line.startswith("| sg_dqn | 3 |") for line in proc.stdout.splitlines())
+    assert any(line.startswith(f"| {TINY_ROW} | 3 |") for line in proc.stdout.splitlines())
 
     before = (dest / "sg_dqn_simple" / "seed_7" / "test_metrics.json").read_bytes()
     again = _cli("archive", str(new), "--to", str(dest))

@@ -142,7 +142,7 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
 
     from crowd_sim_node.config import SimConfig
 
-    from ..common.checkpoint import read_checkpoint
+    from ..common.checkpoint import read_checkpoint, saved_train_config
     from ..evaluate import evaluate
     from ..methods import make_policy
     from .selection import select_checkpoint
@@ -165,6 +165,7 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
     # The fields of an `sg-dqn-nav evaluate --json` output (so `table --results` reads this file as it is), then
     # where the model came from: the seed, the selection (every re-validated candidate) and this task's spec.
     result = dict(metrics, policy=policy, scenario=scenario, phase="test", first_case=0, seed=seed,
+                  robot_kinematics=robot.robot_kinematics, train_config=saved_train_config(winner.path),
                   model=str(winner.path), episode=winner.episode, val=winner.val,
                   candidates=[{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates],
                   spec=want, wall_time_s=time.perf_counter() - t0)
@@ -475,7 +476,7 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
             if not run.get("test_metrics"):
                 continue  # a sweep's run not evaluated yet
             if run.get("seed") is not None:
-                ident = (run["policy"], run["scenario"], int(run["seed"]))
+                ident = (row_name(run), run["scenario"], int(run["seed"]))  # a seed counts once in its row
                 if ident in seen:
                     raise ValueError(f"seed {ident[2]} of {ident[0]}/{ident[1]} is given twice ({seen[ident]} and "
                                      f"{run.get('file', name)}): each seed counts once in a mean")
