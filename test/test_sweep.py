@@ -504,3 +504,23 @@ def test_the_shipped_models_are_the_papers_training_except_the_unicycle_one():
     # a setting no recipe covers is spelled out
     saved = torch.load(models[0], map_location="cpu", weights_only=False)["train_info"]["train_config"]
     assert variant_label(saved["policy"], dict(saved, learning_rate=1e-3)) == f"{saved['policy']} [learning_rate=0.001]"
+
+
+def test_the_reference_code_runs_are_named_by_their_recipes():
+    """The input-frame issue's runs read as labelled groups: the reference inputs alone, every reference form (its
+    51 updates named beside), and the faster learner with the forms."""
+    from sg_dqn_nav.training.config import TrainConfig, variant_label
+
+    forms = dict(input_frame="reference", activation="reference_leaky", attention_form="reference",
+                 dueling_mean="batch", env_model_output="absolute", replay_sampling="shuffled")
+    fast = dict(counterfactual_actions=5, updates_per_episode=20, target_update_episodes=50)
+
+    def label(**changes):
+        return variant_label("sg_dqn", TrainConfig(policy="sg_dqn", **changes).to_dict())
+
+    assert label(input_frame="reference") == "sg_dqn + reference inputs"
+    assert label(**forms, updates_per_episode=51) == "sg_dqn + reference forms [updates_per_episode=51]"
+    assert label(**forms, **fast) == "sg_dqn + counterfactual + reference forms"
+    assert label(**dict(forms, activation="relu")) == (
+        "sg_dqn + reference inputs [attention_form=reference, dueling_mean=batch, env_model_output=absolute, "
+        "replay_sampling=shuffled]")

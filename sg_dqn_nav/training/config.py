@@ -160,10 +160,18 @@ def config_differences(had: dict, want: dict, shared_only: bool = False) -> list
 
 #: Settings that say which run this is or how it was watched, not how it learned: they never make a variant.
 RUN_BOOKKEEPING = ("scenario", "seed", "policy", "episodes", "val_interval", "val_cases", "threads")
-#: Named training recipes (each a set of settings away from the paper's), for the tables' row names. 'counterfactual':
-#: issue 41's variant (docs/design.md, "counterfactual transitions"; README, faster training).
+#: Named training recipes (each a set of settings away from the paper's), for the tables' row names, matched in this
+#: order (a recipe takes its settings out before the next is tried). 'counterfactual': issue 41's variant
+#: (docs/design.md, "counterfactual transitions"; README, faster training). 'reference forms': every network and
+#: update form of the reference code (docs/design.md, "input frame" and the form switches), its 51 updates an
+#: episode aside (they are the paper loop's, and the counterfactual recipe has its own count); 'reference inputs':
+#: the reference code's input frame alone.
 TRAINING_RECIPES = {"counterfactual": {"counterfactual_actions": 5, "updates_per_episode": 20,
-                                       "target_update_episodes": 50}}
+                                       "target_update_episodes": 50},
+                    "reference forms": {"input_frame": "reference", "activation": "reference_leaky",
+                                        "attention_form": "reference", "dueling_mean": "batch",
+                                        "env_model_output": "absolute", "replay_sampling": "shuffled"},
+                    "reference inputs": {"input_frame": "reference"}}
 
 
 def training_changes(saved: dict) -> dict:
