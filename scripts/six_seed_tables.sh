@@ -26,4 +26,7 @@ files=(
   "$R"/sg_dqn_counterfactual_simple_2026-12-25/seed_*/test_metrics.json
   "$R"/sg_dqn_counterfactual_complex_2026-12-25/seed_*/test_metrics.json   # seeds 17 27 so far
 )
-sg-dqn-nav table --results "${files[@]}" "$@"
+# the input-frame issue's groups, two seeds each so far (their sweeps' manifests name them by training recipe:
+# "sg_dqn + reference inputs", "sg_dqn + reference forms [updates_per_episode=51]")
+sweeps=(results/input_frame/sweep_sg_dqn_*_reference results/input_frame/sweep_sg_dqn_*_reference_forms)
+sg-dqn-nav table --results "${files[@]}" --sweep "${sweeps[@]}" "$@"

@@ -380,16 +380,20 @@ def row_name(run: dict) -> str:
     return variant_label(run["policy"], saved) if isinstance(saved, dict) else run["policy"]
 
 
+def _row_order(name: str) -> tuple[int, bool, str]:
+    """Rows in the paper's order of methods (others after them), a method's variants right after it, by name."""
+    method_name = name.split(" ")[0]
+    known = method_name in TABLE_POLICIES
+    return TABLE_POLICIES.index(method_name) if known else len(TABLE_POLICIES), name != method_name, name
+
+
 def _runs_by_row(manifest: dict, scenario: str) -> dict[str, list[dict]]:
-    """The evaluated runs of ``scenario`` by row name: each of the manifest's policies in order, its own row
-    first, then its variants by name."""
-    rows: dict[str, list[dict]] = {}
-    for policy in manifest["spec"]["policies"]:
-        runs = [r for r in manifest["runs"].values()
-                if r["policy"] == policy and r["scenario"] == scenario and r.get("test_metrics")]
-        for name in sorted({row_name(r) for r in runs}, key=lambda name: (name != policy, name)):
-            rows[name] = [r for r in runs if row_name(r) == name]
-    return rows
+    """The evaluated runs of ``scenario`` of the manifest's policies, by row name (:func:`row_name`), in
+    :func:`_row_order`."""
+    runs = [r for r in manifest["runs"].values() if r["policy"] in manifest["spec"]["policies"]
+            and r["scenario"] == scenario and r.get("test_metrics")]
+    names = sorted({row_name(r) for r in runs}, key=_row_order)
+    return {name: [r for r in runs if row_name(r) == name] for name in names}
 
 
 def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int]]:
@@ -485,13 +489,7 @@ def merge_manifests(sources: list[tuple[str, dict]]) -> dict:
     if len(counts) > 1:
         raise ValueError("the sources cover different test cases: " + "; ".join(
             f"0..{n - 1} ({seeds} case seeds) in {', '.join(names)}" for (n, seeds), names in sorted(counts.items())))
-    # Rows in the paper's order, whatever order the sources came in; a method's variants right after it
-    # (a row name is the method, then its variant: training.config.variant_label).
-    def row_order(name: str) -> tuple[int, bool, str]:
-        base = name.split(" ")[0]
-        return TABLE_POLICIES.index(base) if base in TABLE_POLICIES else len(TABLE_POLICIES), name != base, name
-
-    policies.sort(key=row_order)
+    policies.sort(key=_row_order)  # the paper's order, whatever order the sources came in
     scenarios.sort(key=lambda s: SCENARIOS.index(s) if s in SCENARIOS else len(SCENARIOS))  # Table I, then II
     count, case_seeds = next(iter(counts))
     return {"spec": {"policies": policies, "scenarios": scenarios, "test_cases": count, "case_seeds": case_seeds},
