@@ -40,6 +40,24 @@ def read_run(folder: Path, clock: str = "wall") -> tuple[list[dict], dict[int, f
     return val, {int(row["episode"]): row.get(column, math.nan) for row in read_train_log(log)}
 
 
+def archive_run(folder: Path, dest: Path) -> Path:
+    """Write a run folder's validation log, each entry with both clocks (``wall_time_s``, ``cpu_time_s``: its own
+    or its training log's row of that episode), and its config.json into ``dest/<run>/<seed folder>``, so that
+    the measure reruns from the archive alone; returns that folder."""
+    val = read_run(folder, "wall")[0]
+    clocks = {name: read_run(folder, name)[1] for name in CLOCKS}
+    for entry in val:
+        for name, column in CLOCKS.items():
+            if int(entry["episode"]) in clocks[name]:
+                entry[column] = clocks[name][int(entry["episode"])]
+    target = dest / folder.resolve().parent.name / folder.name
+    target.mkdir(parents=True, exist_ok=True)
+    (target / "val_log.json").write_text(json.dumps(val, indent=1))
+    if (folder / "config.json").exists():
+        (target / "config.json").write_text((folder / "config.json").read_text())
+    return target
+
+
 def time_to_level(val: list[dict], wall: dict[int, float], level: float) -> tuple[int, float] | None:
     """(episode, wall s) of the first validation at or above ``level`` whose next validation is too; None if none."""
     points = sorted(val, key=lambda v: v["episode"])
@@ -75,6 +93,8 @@ def main() -> None:
     p.add_argument("--every", type=int, default=None, metavar="EPISODES",
                    help="read only the validation points at multiples of this (e.g. 500, the interval of runs that "
                         "validated less often: the measure depends on it)")
+    p.add_argument("--archive", type=Path, metavar="DIR",
+                   help="also write each run's validation log with both clocks and its config into DIR/<run>/<seed>")
     args = p.parse_args()
     groups = {}
     for name, *folders in args.group:
@@ -86,6 +106,8 @@ def main() -> None:
             if args.every:
                 val = [v for v in val if int(v["episode"]) % args.every == 0]
             groups[name][folder] = (val, clock)
+            if args.archive:
+                print(f"archived {archive_run(Path(folder), args.archive)}")
     print(f"| group | run | episodes reached | reached {args.level} at episode | {args.clock} time (min) |")
     print("|---|---|---|---|---|")
     means = {}

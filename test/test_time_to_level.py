@@ -41,3 +41,25 @@ def test_a_level_counts_when_the_next_validation_keeps_it_and_the_ratio_is_of_th
     # validated every 500 only: slow is at 0.99 at 500 and 1.00 at 1000 (its 750 dip unseen): 500 episodes
     out = _time_to_level("--clock", "cpu", "--every", "500", "--group", "paper", str(slow))
     assert f"| paper | {slow} | 1000 | 500 | 10.0 |" in out
+
+
+def test_an_archived_run_without_clocks_in_its_log_gets_them_from_its_training_log(tmp_path):
+    """A run of code that logged its clocks only in train_log.csv: ``--archive`` writes its validation log with
+    both clocks from that log, and the measure reads the same from the archive as from the run."""
+    run = tmp_path / "runs" / "paper" / "seed_17"
+    run.mkdir(parents=True)
+    (run / "val_log.json").write_text(json.dumps(
+        [{"episode": 250 * i, "success": s, "nav_time": 11.0} for i, s in enumerate([0.5, 0.99, 1.0])]))
+    rows = [f"{e},{e - 1},success,10.0,{2.0 * e},{0.5 * e}" for e in range(1, 501)]
+    (run / "train_log.csv").write_text("episode,case_id,outcome,time,wall_time_s,cpu_time_s\n" + "\n".join(rows))
+    (run / "config.json").write_text('{"train": {"seed": 17}}')
+    archive = tmp_path / "archive"
+    out = _time_to_level("--clock", "cpu", "--group", "paper", str(run), "--archive", str(archive))
+    assert f"| paper | {run} | 500 | 250 | 2.1 |" in out  # 0.5 s x 250 episodes
+    archived = archive / "paper" / "seed_17"
+    log = json.loads((archived / "val_log.json").read_text())
+    assert [(e.get("wall_time_s"), e.get("cpu_time_s")) for e in log] == [(None, None), (500.0, 125.0),
+                                                                          (1000.0, 250.0)]
+    assert json.loads((archived / "config.json").read_text()) == {"train": {"seed": 17}}
+    again = _time_to_level("--clock", "cpu", "--group", "paper", str(archived))
+    assert f"| paper | {archived} | 500 | 250 | 2.1 |" in again
