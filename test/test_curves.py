@@ -101,6 +101,19 @@ def test_find_runs_reads_logs_and_archived_curves_and_refuses_a_seed_twice(tmp_p
         find_runs([bad])
 
 
+def test_a_training_variant_is_its_own_curve_not_a_second_run_of_the_seed(tmp_path):
+    """The same seed trained the paper's way and with the faster learner: two curves named as the tables name
+    their rows, not a seed given twice."""
+    _run(tmp_path / "paper" / "seed_17", "sg_dqn", "simple", 17)
+    variant = _run(tmp_path / "cf" / "seed_17", "sg_dqn", "simple", 17)
+    config = json.loads((variant / "config.json").read_text())
+    config["train"].update(counterfactual_actions=5, updates_per_episode=20, target_update_episodes=50)
+    (variant / "config.json").write_text(json.dumps(config))
+    runs = find_runs([tmp_path])
+    assert sorted((r.policy, r.seed) for r in runs) == [("sg_dqn", 17), ("sg_dqn + counterfactual", 17)]
+    assert sorted(aggregate(runs)) == [("simple", "sg_dqn"), ("simple", "sg_dqn + counterfactual")]
+
+
 def test_aggregate_averages_seeds_on_the_episodes_all_of_them_reached(tmp_path):
     long_history = [dict(h, total_reward=h["total_reward"] + 1.0) for h in HISTORY]
     long_history += [_episode(6, "success", 9.0, 7.0)]

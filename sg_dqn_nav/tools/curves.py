@@ -115,6 +115,8 @@ class RunCurve:
     """One seed's training curve and where it came from."""
 
     policy: str
+    """The method and its training variant, as the tables name its row (``training.config.variant_label``: e.g.
+    'sg_dqn', 'sg_dqn + counterfactual'), so a variant's seeds are their own curve, not more seeds of the method."""
     scenario: str
     seed: int
     source: Path
@@ -127,9 +129,11 @@ def _run_curve(folder: Path) -> RunCurve | None:
     log, curve = folder / "train_log.csv", folder / "train_curve.csv"
     if not log.exists() and not curve.exists():
         return None
+    from ..training.config import variant_label  # (here: the training loop imports this module)
+
     try:
         train = json.loads((folder / "config.json").read_text())["train"]
-        policy, scenario, seed = train["policy"], train["scenario"], int(train["seed"])
+        policy, scenario, seed = variant_label(train["policy"], train), train["scenario"], int(train["seed"])
     except (KeyError, TypeError, ValueError) as err:  # a config.json that is not a training run's
         raise ValueError(f"{folder / 'config.json'}: not a `sg-dqn-nav train` config ({err!r})") from None
     rows = training_curve(read_train_log(log)) if log.exists() else read_training_curve(curve)
@@ -216,17 +220,22 @@ def plot_comparison(runs: list[RunCurve], out: str | Path) -> list[Path]:
     paths = []
     order = {p: i for i, p in enumerate(TABLE_POLICIES)}
     for scenario in sorted({s for s, _ in curves}, key=lambda s: (s != "simple", s)):
-        methods = sorted((p for s, p in curves if s == scenario), key=lambda p: (order.get(p, math.inf), p))
+        # a method's variants (row names 'sg_dqn + ...') after it, in its colour, dashed
+        methods = sorted((p for s, p in curves if s == scenario),
+                         key=lambda p: (order.get(p.split(" ")[0], math.inf), p))
         fig, axes = plt.subplots(len(FIG4_PANELS), 1, figsize=(7.5, 10), sharex=True)
         for policy in methods:
             c = curves[(scenario, policy)]
             if not c["episode"].size:
                 continue
             seeds = c["seeds"]
-            label = f"{METHOD_LABELS.get(policy, policy)} ({len(seeds)} seed{'s' if len(seeds) > 1 else ''})"
+            method_name = policy.split(" ")[0]
+            label = (f"{METHOD_LABELS.get(method_name, method_name)}{policy[len(method_name):]} "
+                     f"({len(seeds)} seed{'s' if len(seeds) > 1 else ''})")
             for ax, (name, _) in zip(axes, FIG4_PANELS):
-                color = METHOD_COLORS.get(policy)
-                line, = ax.plot(c["episode"], c[name]["mean"], label=label, lw=1.4, color=color)
+                color = METHOD_COLORS.get(method_name)
+                line, = ax.plot(c["episode"], c[name]["mean"], label=label, lw=1.4, color=color,
+                                ls="-" if policy == method_name else "--")
                 if len(seeds) > 1:
                     ax.fill_between(c["episode"], c[name]["lo"], c[name]["hi"], color=line.get_color(), alpha=0.18,
                                     lw=0)
