@@ -282,8 +282,10 @@ def _cmd_figures(args: argparse.Namespace) -> int:
 
 def _cmd_curves(args: argparse.Namespace) -> int:
     from .tools.curves import aggregate, find_runs, plot_comparison
+    from .training.config import variant_label
 
-    runs = find_runs(args.runs, exclude=args.exclude)
+    # a training variant's seeds are their own curve, named as the tables name its row
+    runs = find_runs(args.runs, exclude=args.exclude, name=lambda train: variant_label(train["policy"], train))
     for (scenario, policy), curve in sorted(aggregate(runs).items()):
         reach = (f"episodes up to {int(curve['episode'][-1])}" if curve["episode"].size
                  else "no sampled episode common to all its seeds (not drawn)")

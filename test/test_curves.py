@@ -109,7 +109,11 @@ def test_a_training_variant_is_its_own_curve_not_a_second_run_of_the_seed(tmp_pa
     config = json.loads((variant / "config.json").read_text())
     config["train"].update(counterfactual_actions=5, updates_per_episode=20, target_update_episodes=50)
     (variant / "config.json").write_text(json.dumps(config))
-    runs = find_runs([tmp_path])
+    from sg_dqn_nav.training.config import variant_label
+
+    with pytest.raises(ValueError, match="sg_dqn simple seed 17 twice"):  # named by policy alone
+        find_runs([tmp_path])
+    runs = find_runs([tmp_path], name=lambda train: variant_label(train["policy"], train))  # as the CLI names them
     assert sorted((r.policy, r.seed) for r in runs) == [("sg_dqn", 17), ("sg_dqn + counterfactual", 17)]
     assert sorted(aggregate(runs)) == [("simple", "sg_dqn"), ("simple", "sg_dqn + counterfactual")]
 

@@ -365,7 +365,7 @@ def test_archive_copies_what_a_table_and_a_later_session_need(tiny_sweep, tmp_pa
     assert (dest / "sweep_manifest.json").exists()
     curves = _cli("curves", str(dest), "--out", str(tmp_path / "fig4"))
     assert curves.returncode == 0, curves.stderr
-    assert "simple   sg_dqn       seeds 7 17" in curves.stdout
+    assert f"simple   {TINY_ROW} seeds 7 17" in curves.stdout  # (the curve of the tiny sweep's training variant)
     assert (tmp_path / "fig4" / "fig4_training_curves_simple.png").stat().st_size > 0
     table = _cli("table", "--results", *map(str, sorted(dest.glob("*/seed_*/test_metrics.json"))))
     assert table.returncode == 0 and _table_rows(table.stdout) == _table_rows(_cli("table", "--sweep", str(out)).stdout)
@@ -484,10 +484,15 @@ def test_an_archived_seed_from_before_an_added_setting_counts_with_that_settings
     assert archived_seed(dest, "sg_dqn", "simple", 7, {**asked, "input_frame": "reference"}, spec)["status"] == "done"
 
 
-def test_the_shipped_models_are_the_papers_training_except_the_unicycle_one():
-    """Every shipped model's saved training config, as the tables read it: the four methods' paper training (the
-    dueling DQN's depth 0 and the value methods' unused planner settings are theirs, not a change), and the unicycle
-    model named for its robot and its recipe."""
+#: The shipped models trained away from the paper's recipe (results/shipped_models.md): the row each one counts in.
+SHIPPED_VARIANTS = {"sg_dqn_simple_unicycle": "sg_dqn unicycle + counterfactual",
+                    "sg_dqn_complex": "sg_dqn + counterfactual"}  # the shipped-model rule's pick since 2026-12-25
+
+
+def test_the_shipped_models_are_the_papers_training_except_the_named_variants():
+    """Every shipped model's saved training config, as the tables read it: the methods' paper training (the
+    dueling DQN's depth 0 and the value methods' unused planner settings are theirs, not a change), except the
+    models the shipped-model rule took from a training variant, each named for its robot and its recipe."""
     import torch
 
     from sg_dqn_nav.training.config import training_changes, variant_label
@@ -497,8 +502,8 @@ def test_the_shipped_models_are_the_papers_training_except_the_unicycle_one():
     for path in models:
         saved = torch.load(path, map_location="cpu", weights_only=False)["train_info"]["train_config"]
         policy = saved["policy"]
-        if path.stem.endswith("_unicycle"):
-            assert variant_label(policy, saved) == f"{policy} unicycle + counterfactual", path.name
+        if path.stem in SHIPPED_VARIANTS:
+            assert variant_label(policy, saved) == SHIPPED_VARIANTS[path.stem], path.name
         else:
             assert training_changes(saved) == {} and variant_label(policy, saved) == policy, path.name
     # a setting no recipe covers is spelled out

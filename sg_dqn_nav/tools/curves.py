@@ -23,6 +23,7 @@ import json
 import math
 import warnings
 from dataclasses import dataclass
+from typing import Callable
 from pathlib import Path
 
 import numpy as np
@@ -115,8 +116,8 @@ class RunCurve:
     """One seed's training curve and where it came from."""
 
     policy: str
-    """The method and its training variant, as the tables name its row (``training.config.variant_label``: e.g.
-    'sg_dqn', 'sg_dqn + counterfactual'), so a variant's seeds are their own curve, not more seeds of the method."""
+    """The curve's name: the method, or as :func:`find_runs` was asked to name it (the CLI: its table row,
+    ``training.config.variant_label``, e.g. 'sg_dqn + counterfactual', so a variant's seeds are their own curve)."""
     scenario: str
     seed: int
     source: Path
@@ -124,16 +125,16 @@ class RunCurve:
     rows: list[dict]
 
 
-def _run_curve(folder: Path) -> RunCurve | None:
-    """The curve of a run folder, or None if the folder has no training log or curve."""
+def _run_curve(folder: Path, name: Callable[[dict], str] | None = None) -> RunCurve | None:
+    """The curve of a run folder, or None if the folder has no training log or curve; ``name`` gives the curve's
+    name from the run's saved train config (default: its policy)."""
     log, curve = folder / "train_log.csv", folder / "train_curve.csv"
     if not log.exists() and not curve.exists():
         return None
-    from ..training.config import variant_label  # (here: the training loop imports this module)
-
     try:
         train = json.loads((folder / "config.json").read_text())["train"]
-        policy, scenario, seed = variant_label(train["policy"], train), train["scenario"], int(train["seed"])
+        policy = train["policy"] if name is None else name(train)
+        scenario, seed = train["scenario"], int(train["seed"])
     except (KeyError, TypeError, ValueError) as err:  # a config.json that is not a training run's
         raise ValueError(f"{folder / 'config.json'}: not a `sg-dqn-nav train` config ({err!r})") from None
     rows = training_curve(read_train_log(log)) if log.exists() else read_training_curve(curve)
@@ -145,7 +146,8 @@ def _excluded_by(folder: Path, patterns: list[str]) -> list[str]:
     return [p for p in patterns if any(fnmatch.fnmatchcase(part, p) for part in folder.parts)]
 
 
-def find_runs(paths: list[str | Path], exclude: list[str] | tuple[str, ...] = ()) -> list[RunCurve]:
+def find_runs(paths: list[str | Path], exclude: list[str] | tuple[str, ...] = (),
+              name: Callable[[dict], str] | None = None) -> list[RunCurve]:
     """Every training run under ``paths`` (folders, searched recursively for ``config.json``), leaving out the
     run folders whose path has a component matching one of the ``exclude`` globs (e.g. the name of a second run
     of a seed that a sweep also trained).
@@ -163,7 +165,7 @@ def find_runs(paths: list[str | Path], exclude: list[str] | tuple[str, ...] = ()
         if not path.exists():
             raise FileNotFoundError(f"{path} does not exist")
         configs = sorted(path.rglob("config.json")) if path.is_dir() else []
-        runs = [run for run in map(_run_curve, (c.parent for c in configs)) if run is not None]
+        runs = [run for run in (_run_curve(c.parent, name) for c in configs) if run is not None]
         if not runs:
             raise FileNotFoundError(f"{path}: no training run (a config.json with a train_log.csv or "
                                     "train_curve.csv beside it)")
