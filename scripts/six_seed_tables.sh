@@ -24,7 +24,7 @@ files=(
   "$R"/sweep_*/*/seed_*/test_metrics.json
   # issue 41's variant (its own row, "sg_dqn + counterfactual": target copy every 50, K = 5, 20 updates)
   "$R"/sg_dqn_counterfactual_simple_2026-12-25/seed_*/test_metrics.json
-  "$R"/sg_dqn_counterfactual_complex_2026-12-25/seed_*/test_metrics.json   # seeds 17 27 so far
+  "$R"/sg_dqn_counterfactual_complex_2026-12-25/seed_*/test_metrics.json
 )
 # the input-frame issue's groups, two seeds each so far (their sweeps' manifests name them by training recipe:
 # "sg_dqn + reference inputs", "sg_dqn + reference forms [updates_per_episode=51]")

@@ -23,8 +23,8 @@ import json
 import math
 import warnings
 from dataclasses import dataclass
-from typing import Callable
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
