@@ -44,8 +44,8 @@ def archive_run(folder: Path, dest: Path) -> Path:
     """Write a run folder's validation log, each entry with both clocks (``wall_time_s``, ``cpu_time_s``: its own
     or its training log's row of that episode), and its config.json into ``dest/<run>/<seed folder>``, so that
     the measure reruns from the archive alone; returns that folder."""
-    val = read_run(folder, "wall")[0]
-    clocks = {name: read_run(folder, name)[1] for name in CLOCKS}
+    read = {name: read_run(folder, name) for name in CLOCKS}
+    val, clocks = read["wall"][0], {name: clock for name, (_, clock) in read.items()}
     for entry in val:
         for name, column in CLOCKS.items():
             if int(entry["episode"]) in clocks[name]:

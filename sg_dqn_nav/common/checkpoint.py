@@ -140,6 +140,10 @@ def checkpoint_policy(data: dict) -> str:
 def saved_train_config(path: str | Path) -> dict | None:
     """The TrainConfig dict a learned policy's checkpoint (already checked by :func:`read_checkpoint`) was trained
     with, as saved (``train_info.train_config``); None for a checkpoint that did not save one."""
-    data = torch.load(Path(path), map_location="cpu", weights_only=False)
+    return train_config_of(torch.load(Path(path), map_location="cpu", weights_only=False))
+
+
+def train_config_of(data: dict) -> dict | None:
+    """:func:`saved_train_config` of a checkpoint's content already loaded (:func:`read_checkpoint`'s dict)."""
     config = (data.get("train_info") or {}).get("train_config") if isinstance(data, dict) else None
     return config if isinstance(config, dict) else None

@@ -142,7 +142,7 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
 
     from crowd_sim_node.config import SimConfig
 
-    from ..common.checkpoint import read_checkpoint, saved_train_config
+    from ..common.checkpoint import read_checkpoint, train_config_of
     from ..evaluate import evaluate
     from ..methods import make_policy
     from .selection import select_checkpoint
@@ -158,14 +158,14 @@ def evaluate_seed_task(_trained: dict, out: str, policy: str, scenario: str, see
             return {"skipped": True, "test": _metrics_of(previous), **previous}
     t0 = time.perf_counter()
     winner, candidates = select_checkpoint(folder, val_cases=val_cases, top=top)
-    robot = read_checkpoint(winner.path)[1]  # the robot the seed was trained for
+    saved, robot = read_checkpoint(winner.path)  # (and the robot the seed was trained for)
     cfg = SimConfig.for_scenario(scenario, robot_kinematics=robot.robot_kinematics,
                                  rotation_constraint=robot.rotation_constraint)
     metrics, _ = evaluate(make_policy(policy, cfg, winner.path), cfg, first_case=0, cases=test_cases, progress=False)
     # The fields of an `sg-dqn-nav evaluate --json` output (so `table --results` reads this file as it is), then
     # where the model came from: the seed, the selection (every re-validated candidate) and this task's spec.
     result = dict(metrics, policy=policy, scenario=scenario, phase="test", first_case=0, seed=seed,
-                  robot_kinematics=robot.robot_kinematics, train_config=saved_train_config(winner.path),
+                  robot_kinematics=robot.robot_kinematics, train_config=train_config_of(saved),
                   model=str(winner.path), episode=winner.episode, val=winner.val,
                   candidates=[{"episode": c.episode, "val100": c.val100, "val": c.val} for c in candidates],
                   spec=want, wall_time_s=time.perf_counter() - t0)
@@ -390,10 +390,11 @@ def _row_order(name: str) -> tuple[int, bool, str]:
 def _runs_by_row(manifest: dict, scenario: str) -> dict[str, list[dict]]:
     """The evaluated runs of ``scenario`` of the manifest's policies, by row name (:func:`row_name`), in
     :func:`_row_order`."""
-    runs = [r for r in manifest["runs"].values() if r["policy"] in manifest["spec"]["policies"]
-            and r["scenario"] == scenario and r.get("test_metrics")]
-    names = sorted({row_name(r) for r in runs}, key=_row_order)
-    return {name: [r for r in runs if row_name(r) == name] for name in names}
+    rows: dict[str, list[dict]] = {}
+    for r in manifest["runs"].values():
+        if r["policy"] in manifest["spec"]["policies"] and r["scenario"] == scenario and r.get("test_metrics"):
+            rows.setdefault(row_name(r), []).append(r)
+    return {name: rows[name] for name in sorted(rows, key=_row_order)}
 
 
 def sweep_rows(manifest: dict, scenario: str) -> list[tuple[str, dict, dict, int]]:
